@@ -1,0 +1,267 @@
+"""Reactive Pushing Strategy (RPS): the pushing law of Ozdamar et al. (RA-L 2024).
+
+The law is written as plain numpy functions (`adaptive_rate`, `rps_twist`, `next_mode`);
+`ReactivePushingController` is the Drake System that feeds them from its input ports at the
+control rate. Conventions: `base_pose` = world [x, y, θ] (m, m, rad), `target` = world [x, y] (m),
+`contact` = [type, l] (type 0 none / 1 point / 2 line; l = lateral contact position on the
+front bumper in the base frame R, m), `twist` = base-frame [v_x, v_y, ω] (m/s, m/s, rad/s).
+The twist is the raw law: velocity limits are applied downstream by the OmniBase.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from pydrake.systems.framework import LeafSystem
+
+
+class RpsMode(IntEnum):
+    """State of the RPS state machine."""
+
+    APPROACH = 0
+    NORMAL = 1
+    REALIGN = 2
+    CONTACT_LOST = 3
+    STOP = 4
+
+
+@dataclass
+class RpsParams:
+    """Parameters of the Reactive Pushing Strategy (REFERENCE.md §1).
+
+    k_v: velocity gain K_v (1/s), v* = K_v‖d‖.
+    eta, zeta, beta, k: maximum and minimum asymptotes, inflection point (m) and steepness
+        (1/m) of the logistic adaptive rate a_r(l).
+    k_h: heading gain K_h. curvature_length: L (m) in ω = v_x tan(γ) / L.
+    d_th: distance (m) below which a_r = 0 (no lateral sliding near the goal).
+    l_cr: |l| (m) above which the Realignment state is entered.
+    l_mr: |l| (m) below which the Realignment state is left. Not published; 0.18 m is chosen
+        between beta (0.12 m, where a_r is already η/2 so the normal law slides the object
+        back on its own) and l_cr (0.24 m), leaving a 6 cm hysteresis band, well above the
+        contact-location noise of the tactile skin and the CPM, so realignment is not toggled
+        on and off by noise near l_cr.
+    a_r_max: adaptive rate used in the Realignment state (inferred = η).
+    d_succ: ‖d‖ (m) under which the push has succeeded and the robot stops.
+    approach_speed: forward speed (m/s) before the first contact.
+    creep_speed: forward speed (m/s) after the contact is lost, to re-establish it.
+    contact_x: x (m) of the bumper face in the base frame; p_C = [contact_x, l].
+    gamma_max: bound (rad) on |γ| before tan γ. tan blows up at ±π/2 and changes sign beyond,
+        which would turn the robot away from a target behind it; clipping at π/2 − 0.05 keeps
+        tan γ ≤ cot(0.05) ≈ 20 with the sign of the heading error (the downstream angular
+        limit of 0.15 rad/s saturates long before).
+    realignment: enable the Realignment state. adaptive: enable the adaptive rate. The NPS
+        baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
+    control_period: period (s) of the controller update.
+    """
+
+    k_v: float = 0.1
+    eta: float = 10.0
+    zeta: float = 0.0
+    beta: float = 0.12
+    k: float = 60.0
+    k_h: float = 1.0
+    curvature_length: float = 0.2
+    d_th: float = 0.5
+    l_cr: float = 0.24
+    l_mr: float = 0.18
+    a_r_max: float = 10.0
+    d_succ: float = 0.05
+    approach_speed: float = 0.01
+    creep_speed: float = 0.01
+    contact_x: float = 0.30
+    gamma_max: float = math.pi / 2 - 0.05
+    realignment: bool = True
+    adaptive: bool = True
+    control_period: float = 0.1
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field outside its admissible range."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type is bool:
+                if not isinstance(value, (bool, np.bool_)):
+                    _fail(f.name, value, "a bool")
+            elif isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                _fail(f.name, value, "a real number")
+            elif not math.isfinite(value):
+                _fail(f.name, value, "a finite number")
+        positive = ("k_v", "k_h", "curvature_length", "l_cr", "d_succ", "control_period")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                _fail(name, getattr(self, name), "> 0")
+        non_negative = ("eta", "zeta", "beta", "k", "d_th", "a_r_max", "approach_speed",
+                        "creep_speed")
+        for name in non_negative:
+            if not getattr(self, name) >= 0:
+                _fail(name, getattr(self, name), ">= 0")
+        if not self.zeta <= self.eta:
+            _fail("zeta", self.zeta, f"<= eta = {self.eta}")
+        if not 0 <= self.l_mr <= self.l_cr:
+            _fail("l_mr", self.l_mr, f"in [0, l_cr = {self.l_cr}]")
+        if not 0 < self.gamma_max < math.pi / 2:
+            _fail("gamma_max", self.gamma_max, "in (0, pi/2)")
+
+
+def _fail(name, value, expected):
+    raise ValueError(f"RpsParams.{name} = {value!r}: expected {expected}")
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (rad) into [-π, π)."""
+    w = (a + math.pi) % (2 * math.pi) - math.pi
+    return w - 2 * math.pi if w >= math.pi else w
+
+
+def contact_point_error(base_pose, contact_l: float, target, p: RpsParams) -> np.ndarray:
+    """d = p_T − (p_R + R(θ) p_C), world frame (m), with p_C = [contact_x, l] in the base frame."""
+    x, y, theta = np.asarray(base_pose, dtype=float)
+    c, s = math.cos(theta), math.sin(theta)
+    px, py = p.contact_x, float(contact_l)
+    contact_w = np.array([x + c * px - s * py, y + s * px + c * py])
+    return np.asarray(target, dtype=float) - contact_w
+
+
+def adaptive_rate(l: float, dist: float, p: RpsParams) -> float:
+    """Normal-state a_r: (ζ + (η − ζ)/(1 + e^{(β − |l|)k}))·sgn(l) if ‖d‖ > d_th, else 0.
+
+    Always 0 when `p.adaptive` is False (NPS baseline).
+    """
+    if not p.adaptive or not dist > p.d_th:
+        return 0.0
+    exponent = min((p.beta - abs(l)) * p.k, 700.0)
+    return (p.zeta + (p.eta - p.zeta) / (1.0 + math.exp(exponent))) * float(np.sign(l))
+
+
+def _heading_tan(d: np.ndarray, theta: float, p: RpsParams) -> float:
+    theta_star = math.atan2(d[1], d[0])
+    gamma = p.k_h * wrap_angle(theta_star - theta)
+    return math.tan(min(max(gamma, -p.gamma_max), p.gamma_max))
+
+
+def rps_twist(base_pose, contact_l: float, target, mode: RpsMode, p: RpsParams) -> np.ndarray:
+    """Base-frame twist [v_x, v_y, ω] (m/s, m/s, rad/s) of the RPS law in `mode`.
+
+    APPROACH / CONTACT_LOST creep forward at approach_speed / creep_speed; STOP is zero;
+    NORMAL and REALIGN follow the law (REALIGN: a_r = a_r_max·sgn(l), ω = σ(v*/L)tan γ with
+    σ = max(0, 1 − |l|/l_cr)). γ is clipped to ±gamma_max before tan.
+    """
+    mode = RpsMode(int(mode))
+    if mode == RpsMode.STOP:
+        return np.zeros(3)
+    if mode == RpsMode.APPROACH:
+        return np.array([p.approach_speed, 0.0, 0.0])
+    if mode == RpsMode.CONTACT_LOST:
+        return np.array([p.creep_speed, 0.0, 0.0])
+    d = contact_point_error(base_pose, contact_l, target, p)
+    dist = float(np.linalg.norm(d))
+    v_star = p.k_v * dist
+    tan_gamma = _heading_tan(d, float(base_pose[2]), p)
+    if mode == RpsMode.REALIGN:
+        a_r = p.a_r_max * float(np.sign(contact_l))
+    else:
+        a_r = adaptive_rate(contact_l, dist, p)
+    norm = math.sqrt(1.0 + a_r * a_r)
+    v_x = v_star / norm
+    v_y = a_r * v_star / norm
+    if mode == RpsMode.REALIGN:
+        sigma = max(0.0, 1.0 - abs(contact_l) / p.l_cr)
+        omega = sigma * v_star / p.curvature_length * tan_gamma
+    else:
+        omega = v_x / p.curvature_length * tan_gamma
+    return np.array([v_x, v_y, omega])
+
+
+def next_mode(mode: RpsMode, contact_type: int, contact_l: float, dist: float,
+              had_contact: bool, p: RpsParams) -> RpsMode:
+    """Next RPS state from the current one, the contact [type, l], ‖d‖ (m) and whether any
+    contact was seen before.
+
+    STOP is absorbing and entered when in contact with ‖d‖ < d_succ. Without contact: APPROACH
+    before the first contact, CONTACT_LOST after it. In contact: REALIGN when |l| > l_cr, or
+    when already realigning and |l| >= l_mr (hysteresis); NORMAL otherwise.
+    """
+    mode = RpsMode(int(mode))
+    if mode == RpsMode.STOP:
+        return RpsMode.STOP
+    if int(round(contact_type)) == 0:
+        return RpsMode.CONTACT_LOST if had_contact else RpsMode.APPROACH
+    if dist < p.d_succ:
+        return RpsMode.STOP
+    if p.realignment:
+        if abs(contact_l) > p.l_cr:
+            return RpsMode.REALIGN
+        if mode == RpsMode.REALIGN and abs(contact_l) >= p.l_mr:
+            return RpsMode.REALIGN
+    return RpsMode.NORMAL
+
+
+class ReactivePushingController(LeafSystem):
+    """The RPS as a discrete Drake System updated every `params.control_period` seconds.
+
+    .. pydrake_system::
+
+        name: ReactivePushingController
+        input_ports:
+        - contact
+        - base_pose
+        - target
+        output_ports:
+        - twist
+        - mode
+
+    Input ports:
+        contact: [type, l]; type 0 none / 1 point / 2 line, l the lateral contact position on
+            the front bumper in the base frame (m).
+        base_pose: world [x, y, θ] of the base (m, m, rad).
+        target: world [x, y] of the push target (m).
+    Output ports (discrete state, so nothing runs between control updates):
+        twist: base-frame [v_x, v_y, ω] (m/s, m/s, rad/s), raw law, unlimited.
+        mode: [RpsMode] as a float.
+    """
+
+    def __init__(self, params: RpsParams | None = None):
+        LeafSystem.__init__(self)
+        self.params = dataclasses.replace(params) if params is not None else RpsParams()
+        self.params.validate()
+        p = self.params
+
+        self.contact_input = self.DeclareVectorInputPort("contact", 2)
+        self.base_pose_input = self.DeclareVectorInputPort("base_pose", 3)
+        self.target_input = self.DeclareVectorInputPort("target", 2)
+
+        self._twist_index = self.DeclareDiscreteState(np.array([p.approach_speed, 0.0, 0.0]))
+        self._mode_index = self.DeclareDiscreteState(np.array([float(RpsMode.APPROACH)]))
+        self._had_contact_index = self.DeclareDiscreteState(np.zeros(1))
+
+        self.twist_output = self.DeclareStateOutputPort("twist", self._twist_index)
+        self.mode_output = self.DeclareStateOutputPort("mode", self._mode_index)
+
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(p.control_period, 0.0, self._update)
+
+    def _initialize(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._twist_index).SetFromVector(
+            [self.params.approach_speed, 0.0, 0.0])
+        discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, RpsMode.APPROACH)
+        discrete_state.get_mutable_vector(self._had_contact_index).SetAtIndex(0, 0.0)
+
+    def _update(self, context, discrete_state):
+        p = self.params
+        contact_type, contact_l = self.contact_input.Eval(context)
+        base_pose = self.base_pose_input.Eval(context)
+        target = self.target_input.Eval(context)
+        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
+        had_contact = context.get_discrete_state(self._had_contact_index).GetAtIndex(0) > 0.5
+
+        dist = float(np.linalg.norm(contact_point_error(base_pose, contact_l, target, p)))
+        mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p)
+        twist = rps_twist(base_pose, contact_l, target, mode, p)
+        in_contact = int(round(contact_type)) != 0
+
+        discrete_state.get_mutable_vector(self._twist_index).SetFromVector(twist)
+        discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, float(mode))
+        discrete_state.get_mutable_vector(self._had_contact_index).SetAtIndex(
+            0, float(had_contact or in_contact))

@@ -1,0 +1,1 @@
+"""Experiments: whole systems, trials, metrics and plots."""

@@ -1,0 +1,151 @@
+"""Whole pushing systems: their YAML configuration and the Diagram that wires them.
+
+A system YAML (`systems/*.yaml`) is loaded into `SystemConfig` with
+`pydrake.common.yaml.yaml_load_typed`; unknown keys are errors. `build_system` turns a config and
+a target into one Diagram: world (plant + scene graph), OmniBase, TactileSkin and the RPS, with
+the RPS `contact` input wired to the system's `contact_source`.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+
+from drake_push.control.rps import ReactivePushingController, RpsParams
+from drake_push.resources import data_dir
+from drake_push.sensing.tactile import TactileSkin, TactileSkinConfig
+from drake_push.sim.omni_base import OmniBase, OmniBaseConfig
+from drake_push.sim.world import World, WorldConfig, add_world
+
+CONTACT_SOURCES = ("tactile",)
+
+
+@dataclass
+class TrialLimits:
+    """When a trial ends (the paper's rules)."""
+
+    max_time: float = 300.0
+    """Simulated time limit (s)."""
+    max_contact_lost: float = 150.0
+    """Cumulative time without contact after the first contact that ends a trial (s)."""
+    success_distance: float = 0.05
+    """The true contact point within this distance of the target is a success (m)."""
+    record_period: float = 0.1
+    """Period of the recorded time series (s)."""
+
+    def validate(self) -> None:
+        for name in ("max_time", "max_contact_lost", "success_distance", "record_period"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"trial.{name} must be a positive number, got {value!r}")
+
+
+@dataclass
+class SystemConfig:
+    """A whole pushing system: what is wired and with which parameters."""
+
+    description: str = ""
+    contact_source: str = "tactile"
+    """Which system feeds the RPS `contact` input; one of CONTACT_SOURCES."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    omni_base: OmniBaseConfig = field(default_factory=OmniBaseConfig)
+    tactile: TactileSkinConfig = field(default_factory=TactileSkinConfig)
+    rps: RpsParams = field(default_factory=RpsParams)
+    trial: TrialLimits = field(default_factory=TrialLimits)
+
+    def validate(self) -> None:
+        if self.contact_source not in CONTACT_SOURCES:
+            raise ValueError(f"contact_source must be one of {CONTACT_SOURCES}, got "
+                             f"{self.contact_source!r}")
+        self.world.validate()
+        self.omni_base.validate()
+        self.tactile.validate()
+        self.rps.validate()
+        self.trial.validate()
+
+
+def available_systems() -> list[str]:
+    """Names of the shipped system YAMLs."""
+    return sorted(p.stem for p in data_dir("systems").glob("*.yaml"))
+
+
+def load_system_config(name_or_path: str | Path) -> SystemConfig:
+    """Loads a shipped system by name (`tactile`) or a system YAML file, and validates it."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        path = data_dir("systems") / f"{name_or_path}.yaml"
+        if not path.is_file():
+            raise ValueError(f"unknown system {str(name_or_path)!r}: expected one of "
+                             f"{available_systems()} or a path to a .yaml file")
+    elif not path.is_file():
+        raise ValueError(f"system file {str(path)!r} does not exist")
+    try:
+        config = yaml_load_typed(schema=SystemConfig, filename=str(path),
+                                 defaults=SystemConfig())
+    except (RuntimeError, ValueError, TypeError) as error:
+        raise ValueError(f"invalid system file {path}: {error}") from None
+    config.validate()
+    return config
+
+
+@dataclass
+class PushingSystem:
+    """A built pushing Diagram and handles into it."""
+
+    diagram: Diagram
+    world: World
+    skin: TactileSkin
+    controller: ReactivePushingController
+    omni_base: OmniBase
+    config: SystemConfig
+
+
+def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
+    """Builds the Diagram of `config` pushing towards the world point `target` [x, y] (m).
+
+    With `meshcat`, a MeshcatVisualizer is added (for live viewing or a recorded replay).
+    """
+    target = np.asarray(target, dtype=float)
+    if target.shape != (2,) or not np.all(np.isfinite(target)):
+        raise ValueError(f"target must be two finite numbers [x, y] in metres, got "
+                         f"{target.tolist()}")
+    config.validate()
+    builder = DiagramBuilder()
+    world = add_world(builder, config.world)
+    plant = world.plant
+
+    base_pose = builder.AddNamedSystem(
+        "base_pose", MatrixGain(np.hstack([np.eye(3), np.zeros((3, 3))])))
+    builder.Connect(plant.get_state_output_port(world.base), base_pose.get_input_port())
+
+    skin = builder.AddNamedSystem(
+        "tactile_skin", TactileSkin(world.bumper_geometries, world.object_geometries,
+                                    config.tactile))
+    builder.Connect(plant.get_contact_results_output_port(), skin.contact_results_input_port)
+    builder.Connect(base_pose.get_output_port(), skin.base_pose_input_port)
+
+    controller = builder.AddNamedSystem("rps", ReactivePushingController(config.rps))
+    target_source = builder.AddNamedSystem("target", ConstantVectorSource(target))
+    builder.Connect(target_source.get_output_port(), controller.target_input)
+    builder.Connect(base_pose.get_output_port(), controller.base_pose_input)
+    builder.Connect(skin.contact_output_port, controller.contact_input)
+
+    omni_base = builder.AddNamedSystem("omni_base", OmniBase(config.omni_base))
+    builder.Connect(controller.twist_output, omni_base.twist_input_port)
+    builder.Connect(base_pose.get_output_port(), omni_base.base_pose_input_port)
+    builder.Connect(omni_base.desired_state_output_port,
+                    plant.get_desired_state_input_port(world.base))
+
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        MeshcatVisualizer.AddToBuilder(builder, world.scene_graph, meshcat,
+                                       MeshcatVisualizerParams(publish_period=0.1))
+    diagram = builder.Build()
+    diagram.set_name(f"drake_push_{config.contact_source}")
+    return PushingSystem(diagram=diagram, world=world, skin=skin, controller=controller,
+                         omni_base=omni_base, config=config)

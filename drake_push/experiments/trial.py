@@ -1,0 +1,196 @@
+"""One trial: one system pushing one object with one friction set to one target.
+
+A trial ends on the first of: success (the true contact point within `success_distance` of the
+target), the controller stopping (it believes it has arrived), `max_time` of simulated time, or
+`max_contact_lost` seconds *cumulated* without contact after the first contact (a momentary loss
+that is re-established does not reset the count; the paper's rule reads either way and the
+cumulative one is the stricter).
+"""
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from drake_push.control.rps import RpsMode
+from drake_push.experiments.metrics import (
+    contact_distances,
+    mean_abs_l,
+    swept_angle_normalised,
+    yaw_from_quaternion,
+)
+from drake_push.experiments.system import SystemConfig, build_system
+from drake_push.sensing.tactile import ContactType
+
+END_REASONS = ("success", "stopped", "timeout", "contact_lost", "error")
+
+
+@dataclass
+class TrialSummary:
+    """What a trial achieved. Distances in m, times in s, angles in rad."""
+
+    system: str
+    object: str
+    friction: list[float]
+    target: list[float]
+    success: bool
+    end_reason: str
+    min_distance: float
+    min_distance_time: float
+    mean_abs_l: float
+    swept_angle_norm: float
+    sim_time: float
+    wall_time: float
+    real_time_factor: float
+    error: str = ""
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), allow_nan=True)
+
+    def one_line(self) -> str:
+        verdict = "SUCCESS" if self.success else f"FAIL ({self.end_reason})"
+        return (f"{self.system} | {self.object} | friction {self.friction} | target "
+                f"{self.target}: {verdict}, min distance {self.min_distance:.3f} m at "
+                f"{self.min_distance_time:.1f} s, mean |l| {self.mean_abs_l:.3f} m, "
+                f"dTheta_norm {self.swept_angle_norm:.4f} rad/s, {self.sim_time:.1f} s simulated "
+                f"in {self.wall_time:.1f} s ({self.real_time_factor:.1f}x real time)")
+
+
+@dataclass
+class TrialResult:
+    """The summary plus the time series sampled every `record_period` seconds.
+
+    series keys: time (N,) s; base_pose (N, 3) world [x, y, θ]; object_pose (N, 3) world
+    [x, y, yaw]; contact (N, 2) true [type, l] from the tactile skin; taxels (N, T) taxel normal
+    forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after the limits;
+    rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN when there
+    is no contact).
+    """
+
+    summary: TrialSummary
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def configure(config: SystemConfig, object_name: str | None = None,
+              friction=None, placement=None) -> SystemConfig:
+    """A copy of `config` with the trial's object, friction set and placement."""
+    from drake_push.sim.world import friction_pair
+
+    world = config.world
+    if object_name is not None:
+        world = dataclasses.replace(world, object=str(object_name))
+    if friction is not None:
+        world = dataclasses.replace(world, friction=friction_pair(friction))
+    if placement is not None:
+        world = dataclasses.replace(world, placement=placement)
+    return dataclasses.replace(config, world=world)
+
+
+def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
+              progress: bool = False) -> TrialResult:
+    """Simulates one trial of `config` towards `target` [x, y] (m) and returns its result."""
+    system = build_system(config, target, meshcat=meshcat)
+    plant = system.world.plant
+    limits = config.trial
+    target = np.asarray(target, dtype=float)
+    simulator = Simulator(system.diagram)
+    root = simulator.get_mutable_context()
+    plant_context = plant.GetMyContextFromRoot(root)
+    skin_context = system.skin.GetMyContextFromRoot(root)
+    controller_context = system.controller.GetMyContextFromRoot(root)
+    base_context = system.omni_base.GetMyContextFromRoot(root)
+
+    names = ("time", "base_pose", "object_pose", "contact", "taxels", "normal_force", "twist",
+             "rps_mode")
+    rows = {name: [] for name in names}
+
+    def record(t):
+        q_object = plant.GetPositions(plant_context, system.world.object)
+        rows["time"].append(t)
+        rows["base_pose"].append(plant.GetPositions(plant_context, system.world.base).copy())
+        rows["object_pose"].append([q_object[4], q_object[5],
+                                    yaw_from_quaternion(q_object[:4])[0]])
+        rows["contact"].append(system.skin.contact_output_port.Eval(skin_context).copy())
+        rows["taxels"].append(system.skin.taxels_output_port.Eval(skin_context).copy())
+        rows["normal_force"].append(system.skin.normal_force_output_port.Eval(skin_context)[0])
+        rows["twist"].append(system.omni_base.limited_twist_output_port.Eval(base_context).copy())
+        rows["rps_mode"].append(int(system.controller.mode_output.Eval(controller_context)[0]))
+
+    if meshcat is not None:
+        meshcat.StartRecording(frames_per_second=10.0, set_visualizations_while_recording=False)
+    steps = int(math.ceil(limits.max_time / limits.record_period - 1e-9))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, unit="step", desc="simulating", leave=False)
+    end_reason, error, had_contact, lost = "timeout", "", False, 0.0
+    wall_start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        for k in range(steps + 1):
+            t = k * limits.record_period
+            if k > 0:
+                simulator.AdvanceTo(t)
+            record(t)
+            contact = rows["contact"][-1]
+            touching = contact[0] > ContactType.NONE
+            had_contact |= touching
+            if had_contact and not touching and k > 0:
+                lost += limits.record_period
+            distance = contact_distances(rows["base_pose"][-1][None], contact[None], target,
+                                         config.rps.contact_x)[0]
+            if touching and distance < limits.success_distance:
+                end_reason = "success"
+                break
+            if rows["rps_mode"][-1] == RpsMode.STOP:
+                end_reason = "stopped"
+                break
+            if lost > limits.max_contact_lost:
+                end_reason = "contact_lost"
+                break
+            if bar is not None:
+                bar.update(1)
+    except RuntimeError as exception:
+        end_reason, error = "error", str(exception).splitlines()[0]
+    finally:
+        if bar is not None:
+            bar.close()
+    wall_time = time.perf_counter() - wall_start
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+
+    series = {name: np.asarray(values, dtype=float) for name, values in rows.items()}
+    series["rps_mode"] = series["rps_mode"].astype(int)
+    series["contact_distance"] = contact_distances(series["base_pose"], series["contact"], target,
+                                                   config.rps.contact_x)
+    summary = summarize(series, config, target, system_name, end_reason, error, wall_time)
+    return TrialResult(summary=summary, series=series)
+
+
+def summarize(series, config: SystemConfig, target, system_name, end_reason, error,
+              wall_time) -> TrialSummary:
+    """The TrialSummary of a recorded time series."""
+    distance = series["contact_distance"]
+    if np.all(np.isnan(distance)):
+        min_distance, t_min = float("nan"), float("nan")
+        swept = 0.0
+    else:
+        index = int(np.nanargmin(distance))
+        min_distance, t_min = float(distance[index]), float(series["time"][index])
+        swept = swept_angle_normalised(series["time"], series["base_pose"][:, 2], t_min)
+    sim_time = float(series["time"][-1]) if len(series["time"]) else 0.0
+    friction = config.world.friction
+    return TrialSummary(
+        system=system_name or config.contact_source, object=config.world.object,
+        friction=[friction.object_ground, friction.object_robot],
+        target=[float(v) for v in target], success=end_reason == "success",
+        end_reason=end_reason, min_distance=min_distance, min_distance_time=t_min,
+        mean_abs_l=mean_abs_l(series["contact"]), swept_angle_norm=swept, sim_time=sim_time,
+        wall_time=wall_time, real_time_factor=sim_time / wall_time if wall_time > 0 else 0.0,
+        error=error)

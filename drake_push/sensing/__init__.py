@@ -1,0 +1,1 @@
+"""Sensors and the descriptor that turns their data into the CPM input."""

@@ -1,0 +1,1 @@
+"""Simulation stage: the world (plant, floor, objects, friction) and the omnidirectional base."""
