@@ -20,7 +20,6 @@ omni_base:
 tactile:
   period: 0.1
   point_width: 0.05
-  pressure_fraction: 0.3
   taxel_size: 0.05
   taxel_threshold: 1.0
 rps:

@@ -92,6 +92,12 @@ def load_system_config(name_or_path: str | Path) -> SystemConfig:
     return config
 
 
+def sensing_offset(config: SystemConfig) -> float:
+    """Offset (s) of the sensors' periodic sampling: one plant step before each controller
+    update, so the controller acts on data one step old instead of one sensor period old."""
+    return max(0.0, config.tactile.period - config.world.plant.time_step)
+
+
 @dataclass
 class PushingSystem:
     """A built pushing Diagram and handles into it."""
@@ -124,7 +130,7 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
 
     skin = builder.AddNamedSystem(
         "tactile_skin", TactileSkin(world.bumper_geometries, world.object_geometries,
-                                    config.tactile))
+                                    config.tactile, offset=sensing_offset(config)))
     builder.Connect(plant.get_contact_results_output_port(), skin.contact_results_input_port)
     builder.Connect(base_pose.get_output_port(), skin.base_pose_input_port)
 

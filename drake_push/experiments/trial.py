@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from drake_push.control.rps import RpsMode
+from drake_push.control.rps import RpsMode, contact_point_error
 from drake_push.experiments.metrics import (
     contact_distances,
     mean_abs_l,
@@ -142,8 +142,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
             had_contact |= touching
             if had_contact and not touching and k > 0:
                 lost += limits.record_period
-            distance = contact_distances(rows["base_pose"][-1][None], contact[None], target,
-                                         config.rps.contact_x)[0]
+            distance = np.linalg.norm(contact_point_error(rows["base_pose"][-1], contact[1],
+                                                          target, config.rps))
             if touching and distance < limits.success_distance:
                 end_reason = "success"
                 break

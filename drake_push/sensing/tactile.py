@@ -2,9 +2,8 @@
 
 The paper's simulated contact sensor: a contact region narrower than `point_width` (5 cm) is a
 *point* located at its mean; a region wider than that, or several regions more than `point_width`
-apart, is a *line* located at the mean of its two extreme boundaries. Here a region is the set of
-hydroelastic contact-surface polygons between the bumper and the object whose pressure is at least
-`pressure_fraction` of the peak (the faint rim of a compliant patch is not skin contact).
+apart, is a *line* located at the mean of its two extreme boundaries. Here the region is the set of
+hydroelastic contact-surface polygons between the bumper and the object, in the base frame.
 """
 
 
@@ -36,8 +35,6 @@ class TactileSkinConfig:
     """Sampling period (s): the skin is read at 10 Hz like the paper's sensors."""
     point_width: float = 0.05
     """Regions narrower than this are point contacts (m)."""
-    pressure_fraction: float = 0.3
-    """Polygons below this fraction of the peak pressure are ignored."""
     taxel_size: float = 0.05
     """Length of one taxel along the bumper (m): 0.05 gives the paper's 12 columns."""
     taxel_threshold: float = 1.0
@@ -48,9 +45,6 @@ class TactileSkinConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"tactile.{name} must be a positive number, got {value!r}")
-        if not 0 <= self.pressure_fraction < 1:
-            raise ValueError("tactile.pressure_fraction must be in [0, 1), got "
-                             f"{self.pressure_fraction!r}")
         count = 2 * BUMPER_HALF_WIDTH / self.taxel_size
         if abs(count - round(count)) > 1e-6:
             raise ValueError(f"tactile.taxel_size must divide the bumper width "
@@ -63,38 +57,40 @@ class TactileSkinConfig:
 
 @dataclass
 class ContactPatch:
-    """Bumper–object contact polygons in the base frame: per polygon its y range (m), its
-    pressure at the centroid (Pa) and its normal force, pressure × area (N)."""
+    """Bumper–object contact polygons in the base frame: per polygon its y range and centroid
+    y (m) and its normal force, centroid pressure × area (N)."""
 
     y_low: np.ndarray
     y_high: np.ndarray
     y_centroid: np.ndarray
-    pressure: np.ndarray
     force: np.ndarray
 
     @staticmethod
     def empty() -> "ContactPatch":
-        return ContactPatch(*(np.zeros(0) for _ in range(5)))
+        return ContactPatch(*(np.zeros(0) for _ in range(4)))
 
 
-def classify_contact(patch: ContactPatch, point_width: float = 0.05,
-                     pressure_fraction: float = 0.3) -> tuple[ContactType, float]:
+def classify_contact(patch: ContactPatch, point_width: float = 0.05) -> tuple[ContactType, float]:
     """The paper's 5 cm rule: (type, l) of a bumper contact patch. No contact gives (NONE, 0)."""
     if patch.force.size == 0 or patch.force.sum() <= 0:
         return ContactType.NONE, 0.0
-    kept = patch.pressure >= pressure_fraction * patch.pressure.max()
-    low, high = patch.y_low[kept].min(), patch.y_high[kept].max()
+    low, high = patch.y_low.min(), patch.y_high.max()
     if high - low < point_width:
-        weights = patch.force[kept]
-        return ContactType.POINT, float(np.dot(weights, patch.y_centroid[kept]) / weights.sum())
+        return ContactType.POINT, float(np.dot(patch.force, patch.y_centroid) / patch.force.sum())
     return ContactType.LINE, float(0.5 * (low + high))
 
 
 def taxel_forces(patch: ContactPatch, taxel_size: float = 0.05) -> np.ndarray:
-    """Normal force on each taxel (N), taxel 0 at y = −BUMPER_HALF_WIDTH (the robot's right)."""
+    """Normal force on each taxel (N), taxel 0 at y = −BUMPER_HALF_WIDTH (the robot's right).
+    Each polygon's force is shared among the taxels its y range overlaps, by overlap length."""
     count = int(round(2 * BUMPER_HALF_WIDTH / taxel_size))
-    index = np.floor((patch.y_centroid + BUMPER_HALF_WIDTH) / taxel_size).astype(int)
-    return np.bincount(np.clip(index, 0, count - 1), weights=patch.force, minlength=count)
+    edges = -BUMPER_HALF_WIDTH + taxel_size * np.arange(count + 1)
+    low = np.clip(patch.y_low, edges[0], edges[-1])[:, None]
+    high = np.clip(patch.y_high, edges[0], edges[-1])[:, None]
+    overlap = np.clip(np.minimum(high, edges[1:]) - np.maximum(low, edges[:-1]), 0.0, None)
+    span = overlap.sum(axis=1, keepdims=True)
+    share = np.divide(overlap, span, out=np.zeros_like(overlap), where=span > 0)
+    return patch.force @ share
 
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
@@ -103,7 +99,7 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
     R given the base pose [x, y, θ] in the world."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)
-    lows, highs, centroids, pressures, forces = [], [], [], [], []
+    lows, highs, centroids, forces = [], [], [], []
     for i in range(contact_results.num_hydroelastic_contacts()):
         surface = contact_results.hydroelastic_contact_info(i).contact_surface()
         ids = {surface.id_M(), surface.id_N()}
@@ -124,11 +120,10 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
             lows.append(face_y.min())
             highs.append(face_y.max())
             centroids.append(-s * (centroid[0] - x) + c * (centroid[1] - y))
-            pressures.append(pressure)
             forces.append(pressure * mesh.area(face))
     if not forces:
         return ContactPatch.empty()
-    return ContactPatch(*(np.asarray(v) for v in (lows, highs, centroids, pressures, forces)))
+    return ContactPatch(*(np.asarray(v) for v in (lows, highs, centroids, forces)))
 
 
 class TactileSkin(LeafSystem):
@@ -137,6 +132,9 @@ class TactileSkin(LeafSystem):
     Input ports:
       contact_results: the plant's ContactResults.
       base_pose: [x, y, θ] of the base in the world (m, m, rad).
+    `offset` (s) shifts the sampling instants; a system sets it one plant step before the
+    controller's updates so the controller acts on a contact 10 ms old rather than one period.
+
     Output ports (state, updated at the skin rate):
       contact: [type, l] — ContactType and lateral position l on the bumper in the base frame (m).
       taxels: normal force on each taxel, right (−y) to left (+y) (N).
@@ -145,7 +143,7 @@ class TactileSkin(LeafSystem):
     """
 
     def __init__(self, bumper_geometries, object_geometries,
-                 config: TactileSkinConfig = TactileSkinConfig()):
+                 config: TactileSkinConfig = TactileSkinConfig(), offset: float = 0.0):
         super().__init__()
         config.validate()
         self._config = config
@@ -165,13 +163,12 @@ class TactileSkin(LeafSystem):
             "taxels_active", self._active_state)
         self.normal_force_output_port = self.DeclareStateOutputPort(
             "normal_force", self._force_state)
-        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period, offset, self._sample)
 
     def _sample(self, context, discrete_state):
         patch = bumper_patch(self.contact_results_input_port.Eval(context), self._bumper_ids,
                              self._object_ids, self.base_pose_input_port.Eval(context))
-        kind, l = classify_contact(patch, self._config.point_width,
-                                   self._config.pressure_fraction)
+        kind, l = classify_contact(patch, self._config.point_width)
         forces = taxel_forces(patch, self._config.taxel_size)
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)

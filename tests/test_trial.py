@@ -1,0 +1,73 @@
+import math
+
+import numpy as np
+import pytest
+
+from drake_push.control.rps import RpsMode
+from drake_push.experiments.metrics import (
+    contact_distances,
+    mean_abs_l,
+    swept_angle_normalised,
+    yaw_from_quaternion,
+)
+from drake_push.experiments.system import SystemConfig, load_system_config
+from drake_push.experiments.trial import configure, run_trial
+
+
+def test_contact_distance_by_hand():
+    # Base at (1, 0) facing +y: the contact [0.30, l=0.1] in R is at (1 - 0.1, 0.30) in W.
+    distance = contact_distances([[1.0, 0.0, math.pi / 2]], [[1, 0.1]], [0.9, 1.30], 0.30)
+    assert distance[0] == pytest.approx(1.0)
+    assert np.isnan(contact_distances([[0, 0, 0]], [[0, 0.0]], [1, 1], 0.30)[0])
+
+
+def test_swept_angle_by_hand():
+    time = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    theta = np.array([0.0, 0.2, 0.1, 0.3, 5.0])
+    # Up to t = 3: |0.2| + |-0.1| + |0.2| = 0.5 rad over 3 s.
+    assert swept_angle_normalised(time, theta, 3.0) == pytest.approx(0.5 / 3.0)
+    # Crossing ±π counts the short way round.
+    assert swept_angle_normalised(np.array([0.0, 1.0]), np.array([3.1, -3.1]), 1.0) \
+        == pytest.approx(2 * math.pi - 6.2)
+
+
+def test_mean_abs_l_and_yaw():
+    assert mean_abs_l([[0, 0.9], [1, -0.1], [2, 0.3]]) == pytest.approx(0.2)
+    assert math.isnan(mean_abs_l([[0, 0.0]]))
+    half = math.pi / 8
+    assert yaw_from_quaternion([math.cos(half), 0, 0, math.sin(half)])[0] \
+        == pytest.approx(math.pi / 4)
+
+
+def test_short_trial_succeeds():
+    """The box pushed to a target 1.5 m ahead: a success with a consistent time series."""
+    config = configure(load_system_config("tactile"), "box", "mu1")
+    config.trial.max_time = 60.0
+    result = run_trial(config, [1.5, 0.2])
+    summary, series = result.summary, result.series
+    assert summary.success and summary.end_reason == "success"
+    assert summary.min_distance < 0.05
+    assert 20.0 < summary.sim_time < 60.0
+    n = len(series["time"])
+    np.testing.assert_allclose(np.diff(series["time"]), 0.1, atol=1e-9)
+    for key, width in (("base_pose", 3), ("object_pose", 3), ("contact", 2), ("taxels", 12),
+                       ("twist", 3)):
+        assert series[key].shape == (n, width), key
+    assert series["rps_mode"][0] == RpsMode.APPROACH
+    assert RpsMode.NORMAL in series["rps_mode"]
+    # The base never exceeds its limits and the object ends ahead of the base, near the target.
+    assert np.hypot(series["twist"][:, 0], series["twist"][:, 1]).max() <= 0.05 + 1e-12
+    assert np.abs(series["twist"][:, 2]).max() <= 0.15 + 1e-12
+    assert np.linalg.norm(series["object_pose"][-1, :2] - [1.5, 0.2]) < 0.35
+    assert summary.real_time_factor > 1.0
+
+
+def test_trial_that_cannot_reach_contact_times_out():
+    # Pushing to a target behind the start with 5 s: the robot is still approaching.
+    config = SystemConfig()
+    config.world.placement.gap = 0.2
+    config.trial.max_time = 5.0
+    summary = run_trial(config, [-2.0, 0.0]).summary
+    assert summary.end_reason == "timeout" and not summary.success
+    assert math.isnan(summary.min_distance)
+    assert summary.sim_time == pytest.approx(5.0)
