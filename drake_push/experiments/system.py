@@ -94,7 +94,8 @@ def load_system_config(name_or_path: str | Path) -> SystemConfig:
 
 def sensing_offset(config: SystemConfig) -> float:
     """Offset (s) of the sensors' periodic sampling: one plant step before each controller
-    update, so the controller acts on data one step old instead of one sensor period old."""
+    update, so the controller acts on data one step old instead of one sensor period old.
+    (The OmniBase, in turn, applies each new twist one plant step after the controller.)"""
     return max(0.0, config.tactile.period - config.world.plant.time_step)
 
 
@@ -140,7 +141,9 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     builder.Connect(base_pose.get_output_port(), controller.base_pose_input)
     builder.Connect(skin.contact_output_port, controller.contact_input)
 
-    omni_base = builder.AddNamedSystem("omni_base", OmniBase(config.omni_base))
+    omni_base = builder.AddNamedSystem(
+        "omni_base", OmniBase(config.omni_base, period=config.rps.control_period,
+                              offset=config.world.plant.time_step))
     builder.Connect(controller.twist_output, omni_base.twist_input_port)
     builder.Connect(base_pose.get_output_port(), omni_base.base_pose_input_port)
     builder.Connect(omni_base.desired_state_output_port,

@@ -96,34 +96,38 @@ def taxel_forces(patch: ContactPatch, taxel_size: float = 0.05) -> np.ndarray:
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
                  base_pose: np.ndarray) -> ContactPatch:
     """Collects the bumper–object hydroelastic polygons of `contact_results` in the base frame
-    R given the base pose [x, y, θ] in the world."""
+    R given the base pose [x, y, θ] in the world. A polygon's force is its centroid pressure ×
+    its area, exact for the linear pressure field on it."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)
-    lows, highs, centroids, forces = [], [], [], []
+    parts = []
     for i in range(contact_results.num_hydroelastic_contacts()):
         surface = contact_results.hydroelastic_contact_info(i).contact_surface()
         ids = {surface.id_M(), surface.id_N()}
         if not (ids & bumper_ids and ids & object_ids):
             continue
-        mesh = surface.poly_mesh_W()
-        field = surface.poly_e_MN()
-        vertices_y = np.array([-s * (p[0] - x) + c * (p[1] - y)
-                               for p in (mesh.vertex(v) for v in range(mesh.num_vertices()))])
-        face_data = mesh.face_data()
-        cursor = 0
-        for face in range(mesh.num_faces()):
-            count = face_data[cursor]
-            face_y = vertices_y[face_data[cursor + 1: cursor + 1 + count]]
-            cursor += 1 + count
-            centroid = mesh.element_centroid(face)
-            pressure = field.EvaluateCartesian(face, centroid)
-            lows.append(face_y.min())
-            highs.append(face_y.max())
-            centroids.append(-s * (centroid[0] - x) + c * (centroid[1] - y))
-            forces.append(pressure * mesh.area(face))
-    if not forces:
+        mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+        vertices = np.array([mesh.vertex(v) for v in range(mesh.num_vertices())])
+        vertex_y = -s * (vertices[:, 0] - x) + c * (vertices[:, 1] - y)
+        face_data = np.asarray(mesh.face_data())
+        starts = [0]
+        for _ in range(mesh.num_faces() - 1):
+            starts.append(starts[-1] + face_data[starts[-1]] + 1)
+        starts = np.array(starts)
+        counts = face_data[starts]
+        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        members = np.delete(face_data, starts)
+        y_members = vertex_y[members]
+        centroids = [mesh.element_centroid(f) for f in range(mesh.num_faces())]
+        force = np.array([field.EvaluateCartesian(f, p) * mesh.area(f)
+                          for f, p in enumerate(centroids)])
+        centroids = np.array(centroids)
+        parts.append((np.minimum.reduceat(y_members, offsets),
+                      np.maximum.reduceat(y_members, offsets),
+                      -s * (centroids[:, 0] - x) + c * (centroids[:, 1] - y), force))
+    if not parts:
         return ContactPatch.empty()
-    return ContactPatch(*(np.asarray(v) for v in (lows, highs, centroids, forces)))
+    return ContactPatch(*(np.concatenate(column) for column in zip(*parts)))
 
 
 class TactileSkin(LeafSystem):

@@ -50,31 +50,40 @@ def joint_velocities(twist_R: np.ndarray, theta: float) -> np.ndarray:
 class OmniBase(LeafSystem):
     """Turns the commanded twist into the desired state of the base's PD actuators.
 
+    The command is updated every `period` seconds (at `offset`) and held in between, so no
+    Python runs at the plant's steps; the rotation into the world uses the yaw at the update
+    (at the 0.15 rad/s limit the yaw changes by at most 0.015 rad within 0.1 s).
+
     Input ports:
       twist: base-frame [v_x, v_y, ω] (m/s, m/s, rad/s).
       base_pose: [x, y, θ] of the base in the world (m, m, rad).
-    Output ports:
+    Output ports (state):
       desired_state: [x, y, θ, ẋ, ẏ, θ̇] for `plant.get_desired_state_input_port(base)`; the
-        position part is unused (the actuators have kp = 0) and set to the current pose.
+        position part is unused (the actuators have kp = 0) and holds the pose at the update.
       limited_twist: the twist after the velocity limits (base frame).
     """
 
-    def __init__(self, config: OmniBaseConfig = OmniBaseConfig()):
+    def __init__(self, config: OmniBaseConfig = OmniBaseConfig(), period: float = 0.1,
+                 offset: float = 0.0):
         super().__init__()
         config.validate()
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"omni_base period must be a positive number, got {period!r}")
         self._config = config
         self.twist_input_port = self.DeclareVectorInputPort("twist", 3)
         self.base_pose_input_port = self.DeclareVectorInputPort("base_pose", 3)
-        self.desired_state_output_port = self.DeclareVectorOutputPort(
-            "desired_state", 6, self._calc_desired_state)
-        self.limited_twist_output_port = self.DeclareVectorOutputPort(
-            "limited_twist", 3, self._calc_limited_twist,
-            prerequisites_of_calc={self.twist_input_port.ticket()})
+        self._desired_state = self.DeclareDiscreteState(6)
+        self._limited_twist = self.DeclareDiscreteState(3)
+        self.desired_state_output_port = self.DeclareStateOutputPort(
+            "desired_state", self._desired_state)
+        self.limited_twist_output_port = self.DeclareStateOutputPort(
+            "limited_twist", self._limited_twist)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
-    def _calc_limited_twist(self, context, output):
-        output.SetFromVector(limit_twist(self.twist_input_port.Eval(context), self._config))
-
-    def _calc_desired_state(self, context, output):
+    def _update(self, context, discrete_state):
         pose = self.base_pose_input_port.Eval(context)
         twist = limit_twist(self.twist_input_port.Eval(context), self._config)
-        output.SetFromVector(np.concatenate([pose, joint_velocities(twist, pose[2])]))
+        discrete_state.set_value(self._limited_twist, twist)
+        discrete_state.set_value(self._desired_state,
+                                 np.concatenate([pose, joint_velocities(twist, pose[2])]))

@@ -1,0 +1,71 @@
+"""Real-time factor of the tactile closed loop against the plant alone, in one process.
+
+For each paper object, the same world is simulated for SIM_TIME seconds twice over:
+  plant alone  — the base driven at a constant 0.05 m/s (no skin, no controller, no Python);
+  closed loop  — the tactile system (skin + RPS + OmniBase) pushing towards (2, 2).
+Runs alternate and the median wall time of each is kept, so machine noise hits both alike.
+Prints the real-time factors, and the skin + controller + base cost as a fraction of the plant's.
+
+    python benchmarks/bench_closed_loop.py [--sim-time 60] [--repeats 3]
+"""
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_push.experiments.system import SystemConfig, build_system
+from drake_push.experiments.trial import configure
+from drake_push.sim.objects import OBJECTS
+from drake_push.sim.world import add_world
+
+
+def plant_alone(config: SystemConfig) -> Simulator:
+    builder = DiagramBuilder()
+    world = add_world(builder, config.world)
+    source = builder.AddSystem(ConstantVectorSource(np.array([0, 0, 0, 0.05, 0, 0.0])))
+    builder.Connect(source.get_output_port(), world.plant.get_desired_state_input_port(world.base))
+    return Simulator(builder.Build())
+
+
+def closed_loop(config: SystemConfig) -> Simulator:
+    return Simulator(build_system(config, [2.0, 2.0]).diagram)
+
+
+def wall_time(make, config, sim_time) -> float:
+    simulator = make(config)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(sim_time)
+    return time.perf_counter() - start
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sim-time", type=float, default=60.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    print(f"{'object':16s} {'plant RTF':>10s} {'loop RTF':>10s} {'loop/plant':>11s} "
+          f"{'overhead':>9s}")
+    ratios, loops = [], []
+    for name in OBJECTS:
+        config = configure(SystemConfig(), name, "mu1")
+        plant_runs, loop_runs = [], []
+        for _ in range(args.repeats):
+            plant_runs.append(wall_time(plant_alone, config, args.sim_time))
+            loop_runs.append(wall_time(closed_loop, config, args.sim_time))
+        plant, loop = statistics.median(plant_runs), statistics.median(loop_runs)
+        ratios.append(loop / plant)
+        loops.append(args.sim_time / loop)
+        print(f"{name:16s} {args.sim_time / plant:10.1f} {args.sim_time / loop:10.1f} "
+              f"{loop / plant:10.3f}x {100 * (loop / plant - 1):8.1f}%")
+    print(f"mean overhead of skin + RPS + OmniBase: {100 * (np.mean(ratios) - 1):.1f}% of the "
+          f"plant's time (goal < 20%); mean closed-loop RTF {np.mean(loops):.1f}x (goal >= 20x)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,521 @@
+"""The Ouster OS0-32 spinning LiDAR, emulated with depth renders.
+
+Drake has no ray casting (drake#15260), so each 10 Hz frame renders one or more pinhole depth
+images from the LiDAR's origin and samples them along the real beam directions through a lookup
+computed once: beam b falls at the continuous pixel (u_b, v_b) of camera c(b), and its range is
+depth(u_b, v_b) / cos(angle between the beam and c's optical axis).
+
+Only the beams that pass through `coverage` (the paper's ROI by default) are emulated, and the
+cameras are fitted to exactly those beams: the beams are split by azimuth into as few sectors as
+`max_sector_deg` allows (two for the default mount), one camera per sector. A frame therefore
+holds the returns of the ROI's beams — including where they end beyond the ROI — not a 360° scan.
+
+Sampling: bilinear depth interpolation where the four neighbouring pixels lie on one surface;
+at a depth discontinuity the nearest pixel is used and the return is placed on that pixel's own
+ray (at most half a pixel from the beam), so no "flying" points are invented between a
+foreground edge and the background.
+
+Beam table: the 32 `beam_altitude_angles` of a real OS-0-32-U1 (uniform beams, +43.88° to
+−45.40°) from the calibration file `tests/pcaps/OS-0-32-U1_v2.2.0_1024x10.json` shipped with
+ouster-sdk. The per-beam azimuth offsets and the 27.67 mm beam-origin radius of that file are
+ignored: all beams of a column share one azimuth and fire from the sensor origin.
+
+Frames: LiDAR frame L = x forward (azimuth 0), y left, z up along the spin axis, posed on the
+robot's `sensor_mount` frame by `mount`; the output cloud is in the base frame R (m).
+Self-returns (the robot's own plate, bumper...) are dropped before noise is added, as a
+self-filter on the real robot would; see `drake_push.sensing.rendering.robot_boxes`.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.geometry import (
+    ClippingRange,
+    DepthRange,
+    DepthRenderCamera,
+    FrameId,
+    QueryObject,
+    RenderCameraCore,
+)
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.sensors import CameraInfo
+
+from drake_push.sensing.descriptor import DescriptorConfig
+from drake_push.sensing.rendering import (
+    RENDER_PIXEL_OFFSET,
+    RENDERER_NAME,
+    add_renderer,
+    base_frame_pose,
+    points_in_boxes,
+    robot_boxes,
+)
+from drake_push.sim.world import World
+
+OS0_32_ELEVATIONS_DEG = (
+    43.88, 40.9, 37.94, 34.98, 32.06, 29.16, 26.25, 23.37, 20.51, 17.66, 14.81, 11.99, 9.17,
+    6.35, 3.55, 0.72, -2.09, -4.9, -7.72, -10.55, -13.38, -16.22, -19.06, -21.92, -24.79,
+    -27.68, -30.58, -33.49, -36.43, -39.39, -42.38, -45.4,
+)
+"""Beam elevations (deg) of an OS-0-32-U1, top to bottom (ouster-sdk calibration file)."""
+
+SENSOR_MOUNT_FRAME = "sensor_mount"
+DROPOUT_MODES = ("hold", "empty")
+INTERPOLATIONS = ("bilinear", "nearest")
+
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _finite(name: str, value) -> None:
+    _check(isinstance(value, (int, float)) and not isinstance(value, bool)
+           and math.isfinite(value), f"{name} must be a finite number, got {value!r}")
+
+
+@dataclass
+class SensorMount:
+    """Pose of a sensor's body frame B in the robot's `sensor_mount` frame M.
+
+    B is x forward, y left, z up (for a camera, x is the optical axis); `rpy_deg` are Drake's
+    roll-pitch-yaw (R = Rz(yaw)·Ry(pitch)·Rx(roll)), so a positive pitch tilts x down.
+    """
+
+    xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Position of B in M (m)."""
+    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Orientation of B in M: roll, pitch, yaw (deg)."""
+
+    def validate(self, name: str = "mount") -> None:
+        for key in ("xyz", "rpy_deg"):
+            value = getattr(self, key)
+            _check(isinstance(value, (list, tuple)) and len(value) == 3,
+                   f"{name}.{key} must be a list of 3 numbers, got {value!r}")
+            for i, v in enumerate(value):
+                _finite(f"{name}.{key}[{i}]", v)
+        _check(max(abs(v) for v in self.xyz) <= 2.0,
+               f"{name}.xyz must lie within 2 m of the sensor_mount frame, got {self.xyz}")
+
+    def pose(self) -> RigidTransform:
+        """X_MB."""
+        return RigidTransform(RollPitchYaw(np.radians(self.rpy_deg)), np.asarray(self.xyz, float))
+
+
+def _default_lidar_mount() -> SensorMount:
+    return SensorMount(xyz=[0.0, 0.0, 0.0], rpy_deg=[0.0, 45.0, 0.0])
+
+
+@dataclass
+class LidarConfig:
+    """The emulated OS0-32 and how it is rendered.
+
+    Default mount: at the `sensor_mount` origin, (0.20, 0, 0.60) in R, i.e. 1.10 m above the
+    floor, spin axis pitched 45° forward, so the beams span 1°–90° below the horizon straight
+    ahead and every beam through the ROI exists.
+    """
+
+    period: float = 0.1
+    """Frame period (s): 10 Hz."""
+    offset: float = 0.0
+    """Time of the first frame (s)."""
+    mount: SensorMount = field(default_factory=_default_lidar_mount)
+    elevations_deg: list[float] = field(default_factory=lambda: list(OS0_32_ELEVATIONS_DEG))
+    """Beam elevations in L (deg)."""
+    columns: int = 1024
+    """Columns (azimuth steps) per turn: 512, 1024 or 2048."""
+    min_range: float = 0.3
+    """Returns closer than this are dropped (m)."""
+    max_range: float = 35.0
+    """Returns farther than this are dropped (m)."""
+    range_noise: float = 0.01
+    """Standard deviation of the Gaussian range noise along the beam (m); 0 disables it."""
+    dropout_probability: float = 0.0
+    """Probability that a frame is lost."""
+    dropout_mode: str = "hold"
+    """What a lost frame gives: "hold" keeps the previous cloud (what a driver's subscriber sees
+    when a scan is missing), "empty" publishes an empty cloud."""
+    seed: int = 0
+    """Seed of the noise and dropout generator (each new Context starts from it)."""
+    coverage: DescriptorConfig = field(default_factory=DescriptorConfig)
+    """Box in R whose beams are emulated (its x/y/z bounds; the cell sizes are unused)."""
+    pixel_pitch_deg: float = 0.5
+    """Angular size of a render pixel at the image centre (deg)."""
+    max_sector_deg: float = 70.0
+    """Widest azimuth span that one camera covers (deg); fewer cameras cost less."""
+    interpolation: str = "bilinear"
+    """Depth sampling: "bilinear" (nearest at discontinuities) or "nearest"."""
+    self_filter: bool = True
+    """Drop returns from the robot's own geometry."""
+    self_filter_margin: float = 0.005
+    """Growth of the robot's boxes for the self-filter (m)."""
+
+    def validate(self) -> "LidarConfig":
+        for name in ("period", "offset", "min_range", "max_range", "range_noise",
+                     "dropout_probability", "pixel_pitch_deg", "max_sector_deg",
+                     "self_filter_margin"):
+            _finite(f"lidar.{name}", getattr(self, name))
+        _check(self.period > 0, f"lidar.period must be > 0 s, got {self.period}")
+        _check(self.offset >= 0, f"lidar.offset must be >= 0 s, got {self.offset}")
+        self.mount.validate("lidar.mount")
+        _check(isinstance(self.elevations_deg, (list, tuple)) and len(self.elevations_deg) > 0,
+               f"lidar.elevations_deg must be a non-empty list, got {self.elevations_deg!r}")
+        for i, e in enumerate(self.elevations_deg):
+            _finite(f"lidar.elevations_deg[{i}]", e)
+            _check(abs(e) < 89.0, f"lidar.elevations_deg[{i}] must be in (-89, 89) deg, got {e}")
+        _check(isinstance(self.columns, int) and 16 <= self.columns <= 4096,
+               f"lidar.columns must be an integer in [16, 4096] (OS0: 512, 1024, 2048), got "
+               f"{self.columns!r}")
+        _check(0 < self.min_range < self.max_range,
+               f"lidar.min_range must be > 0 and < lidar.max_range, got min_range="
+               f"{self.min_range} and max_range={self.max_range}")
+        _check(self.range_noise >= 0, f"lidar.range_noise must be >= 0 m, got {self.range_noise}")
+        _check(0 <= self.dropout_probability <= 1,
+               f"lidar.dropout_probability must be in [0, 1], got {self.dropout_probability}")
+        _check(self.dropout_mode in DROPOUT_MODES,
+               f"lidar.dropout_mode must be one of {DROPOUT_MODES}, got {self.dropout_mode!r}")
+        _check(isinstance(self.seed, int) and self.seed >= 0,
+               f"lidar.seed must be a non-negative integer, got {self.seed!r}")
+        self.coverage.validate()
+        _check(0.05 <= self.pixel_pitch_deg <= 5,
+               f"lidar.pixel_pitch_deg must be in [0.05, 5] deg, got {self.pixel_pitch_deg}")
+        _check(10 <= self.max_sector_deg <= 120,
+               f"lidar.max_sector_deg must be in [10, 120] deg, got {self.max_sector_deg}")
+        _check(self.interpolation in INTERPOLATIONS,
+               f"lidar.interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
+        _check(isinstance(self.self_filter, bool),
+               f"lidar.self_filter must be true or false, got {self.self_filter!r}")
+        _check(self.self_filter_margin >= 0,
+               f"lidar.self_filter_margin must be >= 0 m, got {self.self_filter_margin}")
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry: beams, coverage, camera fitting and the pixel lookup (plain numpy).
+
+def beam_directions(elevations_deg, columns: int) -> np.ndarray:
+    """(B, C, 3) unit beam directions in L for B elevations (deg) and C columns; column 0 points
+    along +x and azimuth grows counter-clockwise (towards +y)."""
+    el = np.radians(np.asarray(elevations_deg, dtype=float))[:, None]
+    az = (2.0 * np.pi / columns) * np.arange(columns)[None, :]
+    az = np.where(az > np.pi, az - 2.0 * np.pi, az)
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
+                     np.sin(el) * np.ones_like(az)], axis=-1)
+
+
+def ray_box_entry(origin: np.ndarray, dirs: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Slab test: (t_in, t_out) distances at which rays origin + t·dirs enter and leave the box
+    [lo, hi]; a ray misses when t_out < max(t_in, 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / dirs
+        t1 = (np.asarray(lo, float) - origin) * inv
+        t2 = (np.asarray(hi, float) - origin) * inv
+    t_near = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2))
+    t_far = np.where(np.isnan(t1), np.inf, np.maximum(t1, t2))
+    return t_near.max(axis=-1), t_far.min(axis=-1)
+
+
+def beams_through_box(origin: np.ndarray, dirs: np.ndarray, lo, hi,
+                      min_range: float, max_range: float) -> np.ndarray:
+    """(N,) bool: rays that cross the box [lo, hi] within [min_range, max_range] of the origin."""
+    t_in, t_out = ray_box_entry(origin, dirs, lo, hi)
+    return (t_out >= np.maximum(t_in, min_range)) & (np.maximum(t_in, 0.0) <= max_range)
+
+
+@dataclass
+class LidarCamera:
+    """One pinhole depth camera of the emulation: optical frame C posed in L (Drake's camera
+    convention: x right, y down, z along the optical axis) and its pixel grid."""
+
+    X_LC: RigidTransform
+    width: int
+    height: int
+    focal: float
+    cx: float
+    cy: float
+
+    def info(self) -> CameraInfo:
+        return CameraInfo(self.width, self.height, self.focal, self.focal, self.cx, self.cy)
+
+
+def _camera_rotation(axis: np.ndarray) -> RotationMatrix:
+    z = axis / np.linalg.norm(axis)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return RotationMatrix(np.column_stack([x, np.cross(z, x), z]))
+
+
+def fit_cameras(dirs_L: np.ndarray, pixel_pitch_deg: float, max_sector_deg: float,
+                margin_px: int = 2) -> tuple[list[LidarCamera], np.ndarray]:
+    """Cameras whose images contain every beam of `dirs_L` (N, 3), and (N,) the camera of each.
+
+    The beams are split into ceil(azimuth span / max_sector_deg) equal azimuth sectors; each
+    sector's camera looks along the mean of its beams and its image is the bounding box of their
+    projections plus `margin_px`, at `pixel_pitch_deg` per pixel at the image centre.
+    """
+    if len(dirs_L) == 0:
+        raise ValueError("no LiDAR beam passes through the coverage box: check lidar.mount "
+                         "and lidar.coverage")
+    mean = dirs_L.mean(axis=0)
+    az0 = math.atan2(mean[1], mean[0])
+    az = np.arctan2(dirs_L[:, 1], dirs_L[:, 0]) - az0
+    az = (az + np.pi) % (2.0 * np.pi) - np.pi
+    lo, hi = az.min(), az.max()
+    count = max(1, math.ceil((hi - lo) / math.radians(max_sector_deg) - 1e-9))
+    sector = np.minimum(((az - lo) / max(hi - lo, 1e-12) * count).astype(int), count - 1)
+    focal = 1.0 / math.tan(math.radians(pixel_pitch_deg))
+    cameras = []
+    owner = np.empty(len(dirs_L), dtype=int)
+    for k in range(count):
+        members = np.flatnonzero(sector == k)
+        if members.size == 0:
+            continue
+        R_LC = _camera_rotation(dirs_L[members].mean(axis=0))
+        d_C = dirs_L[members] @ R_LC.matrix()
+        if d_C[:, 2].min() < math.cos(math.radians(75.0)):
+            raise ValueError(
+                f"a LiDAR camera sector spans more than 150 deg; lower lidar.max_sector_deg "
+                f"(now {max_sector_deg}) or narrow lidar.coverage")
+        u, v = d_C[:, 0] / d_C[:, 2], d_C[:, 1] / d_C[:, 2]
+        cx = margin_px - u.min() * focal
+        cy = margin_px - v.min() * focal
+        width = int(math.ceil((u.max() - u.min()) * focal)) + 2 * margin_px + 1
+        height = int(math.ceil((v.max() - v.min()) * focal)) + 2 * margin_px + 1
+        owner[members] = len(cameras)
+        cameras.append(LidarCamera(RigidTransform(R_LC, np.zeros(3)), width, height, focal,
+                                   cx, cy))
+    return cameras, owner
+
+
+@dataclass
+class BeamLookup:
+    """Precomputed sampling of the depth renders for the emulated beams.
+
+    Indices are into the concatenation of the cameras' flattened depth images. All directions
+    are unit vectors in R; `origin` is the LiDAR origin in R.
+    """
+
+    origin: np.ndarray
+    beam_dir: np.ndarray        # (N, 3) true beam directions
+    beam_scale: np.ndarray      # (N,) 1 / cos(beam, optical axis)
+    corner_index: np.ndarray    # (N, 4) bilinear neighbours
+    corner_weight: np.ndarray   # (N, 4)
+    pixel_index: np.ndarray     # (N,) nearest pixel
+    pixel_dir: np.ndarray       # (N, 3) ray through the nearest pixel's centre
+    pixel_scale: np.ndarray     # (N,) 1 / cos(pixel ray, optical axis)
+
+    @property
+    def size(self) -> int:
+        return len(self.beam_dir)
+
+
+def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarray,
+                 X_RL: RigidTransform) -> BeamLookup:
+    """The BeamLookup of beams `dirs_L` (N, 3), beam n seen by camera `owner[n]`."""
+    n = len(dirs_L)
+    corner_index = np.empty((n, 4), dtype=np.intp)
+    corner_weight = np.empty((n, 4))
+    pixel_index = np.empty(n, dtype=np.intp)
+    pixel_dir_L = np.empty((n, 3))
+    beam_scale = np.empty(n)
+    pixel_scale = np.empty(n)
+    start = 0
+    for k, cam in enumerate(cameras):
+        members = np.flatnonzero(owner == k)
+        R_LC = cam.X_LC.rotation().matrix()
+        d_C = dirs_L[members] @ R_LC
+        # Continuous pixel-index coordinates: RenderEngineVtk draws pixel (i, j) along the ray
+        # through (i + RENDER_PIXEL_OFFSET, j + RENDER_PIXEL_OFFSET) of the camera's K.
+        cx, cy = cam.cx - RENDER_PIXEL_OFFSET, cam.cy - RENDER_PIXEL_OFFSET
+        u = cx + cam.focal * d_C[:, 0] / d_C[:, 2]
+        v = cy + cam.focal * d_C[:, 1] / d_C[:, 2]
+        beam_scale[members] = 1.0 / d_C[:, 2]
+        i0 = np.clip(np.floor(u).astype(np.intp), 0, cam.width - 2)
+        j0 = np.clip(np.floor(v).astype(np.intp), 0, cam.height - 2)
+        a, b = u - i0, v - j0
+        corner_index[members] = start + np.column_stack(
+            [j0 * cam.width + i0, j0 * cam.width + i0 + 1,
+             (j0 + 1) * cam.width + i0, (j0 + 1) * cam.width + i0 + 1])
+        corner_weight[members] = np.column_stack(
+            [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b])
+        i = np.clip(np.rint(u).astype(np.intp), 0, cam.width - 1)
+        j = np.clip(np.rint(v).astype(np.intp), 0, cam.height - 1)
+        pixel_index[members] = start + j * cam.width + i
+        ray_C = np.column_stack([(i - cx) / cam.focal, (j - cy) / cam.focal,
+                                 np.ones(len(i))])
+        pixel_scale[members] = np.linalg.norm(ray_C, axis=1)
+        pixel_dir_L[members] = (ray_C / pixel_scale[members][:, None]) @ R_LC.T
+        start += cam.width * cam.height
+    R_RL = X_RL.rotation().matrix()
+    return BeamLookup(origin=X_RL.translation().copy(), beam_dir=dirs_L @ R_RL.T,
+                      beam_scale=beam_scale, corner_index=corner_index,
+                      corner_weight=corner_weight, pixel_index=pixel_index,
+                      pixel_dir=pixel_dir_L @ R_RL.T, pixel_scale=pixel_scale)
+
+
+def sample_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str = "bilinear"
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) ranges (m; inf where there is no return) and (N, 3) directions in R of the beams,
+    from the concatenated flattened depth renders (m; 0 or inf where there is nothing)."""
+    near = depth_flat[lookup.pixel_index]
+    ranges = near * lookup.pixel_scale
+    dirs = lookup.pixel_dir.copy()
+    if interpolation == "bilinear":
+        corners = depth_flat[lookup.corner_index]
+        with np.errstate(invalid="ignore"):
+            lo, hi = corners.min(axis=1), corners.max(axis=1)
+            smooth = np.isfinite(hi) & (lo > 0) & (hi - lo <= 0.01 + 0.05 * lo)
+        blended = np.einsum("ij,ij->i", np.where(smooth[:, None], corners, 0.0),
+                            lookup.corner_weight)
+        ranges = np.where(smooth, blended * lookup.beam_scale, ranges)
+        dirs[smooth] = lookup.beam_dir[smooth]
+    ranges = np.where((near > 0) & np.isfinite(near), ranges, np.inf)
+    return ranges, dirs
+
+
+def lidar_points(ranges: np.ndarray, dirs: np.ndarray, origin: np.ndarray, min_range: float,
+                 max_range: float, noise: np.ndarray | None = None,
+                 self_filter_boxes: np.ndarray | None = None) -> np.ndarray:
+    """(K, 3) returns in R: the finite `ranges` (N,) along `dirs` (N, 3) from `origin`, minus the
+    self-returns inside `self_filter_boxes` (checked before noise), plus `noise` (N,) (m) along
+    the beam, kept where the noisy range is within [min_range, max_range]."""
+    keep = np.isfinite(ranges)
+    ranges, dirs = ranges[keep], dirs[keep]
+    if self_filter_boxes is not None and len(self_filter_boxes):
+        own = points_in_boxes(origin + ranges[:, None] * dirs, self_filter_boxes)
+        ranges, dirs = ranges[~own], dirs[~own]
+        keep[np.flatnonzero(keep)[own]] = False
+    if noise is not None:
+        ranges = ranges + noise[keep]
+    ok = (ranges >= min_range) & (ranges <= max_range)
+    return origin + ranges[ok, None] * dirs[ok]
+
+
+def to_point_cloud(points: np.ndarray) -> PointCloud:
+    """A Drake PointCloud (xyz, float32) holding the (N, 3) points."""
+    cloud = PointCloud(len(points))
+    if len(points):
+        cloud.mutable_xyzs()[:] = np.asarray(points, dtype=np.float32).T
+    return cloud
+
+
+def beam_spacing_on_plane(config: LidarConfig, X_RL: RigidTransform, z_plane: float,
+                          x_range=(0.30, 0.62)) -> np.ndarray:
+    """Spacing along x (m) between successive beam rings where the column closest to the robot's
+    +x axis meets the horizontal plane z = z_plane of R, within x_range (the paper's criterion
+    for g_x: slightly above this spacing on the projection plane)."""
+    d = beam_directions(config.elevations_deg, config.columns) @ X_RL.rotation().matrix().T
+    mean = d.mean(axis=0)
+    d = d[:, np.abs(np.arctan2(mean[:, 1], mean[:, 0])).argmin()]
+    o = X_RL.translation()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (z_plane - o[2]) / d[:, 2]
+    x = o[0] + t * d[:, 0]
+    x = np.sort(x[(t > 0) & (x > x_range[0]) & (x < x_range[1])])
+    return np.diff(x)
+
+
+# ---------------------------------------------------------------------------------------------
+# The System.
+
+class Lidar(LeafSystem):
+    """The OS0-32, one frame every `config.period` seconds.
+
+    Input ports:
+      query_object: the SceneGraph's QueryObject (renders the depth images).
+    Output ports (state, updated at the frame rate):
+      point_cloud: Drake PointCloud of the frame's returns, xyz in the base frame R (m).
+
+    `parent_frame_id` is the geometry frame of the robot's `sensor_mount` body and `X_RM` its
+    pose in R (constant: the mount is welded to `base_link`).
+    """
+
+    def __init__(self, parent_frame_id: FrameId, X_RM: RigidTransform,
+                 config: LidarConfig = LidarConfig(), renderer_name: str = RENDERER_NAME,
+                 self_filter_boxes: np.ndarray | None = None):
+        super().__init__()
+        config.validate()
+        self._config = config
+        self._parent_frame_id = parent_frame_id
+        X_ML = config.mount.pose()
+        self.X_RL = X_RM.multiply(X_ML)
+        cov = config.coverage
+        dirs_L = beam_directions(config.elevations_deg, config.columns).reshape(-1, 3)
+        dirs_R = dirs_L @ self.X_RL.rotation().matrix().T
+        through = beams_through_box(self.X_RL.translation(), dirs_R,
+                                    [cov.x_min, cov.y_min, cov.z_min],
+                                    [cov.x_max, cov.y_max, cov.z_max],
+                                    config.min_range, config.max_range)
+        self.beam_indices = np.flatnonzero(through)
+        """Indices (elevation-major, into the B x C beam grid) of the emulated beams."""
+        self.cameras, owner = fit_cameras(dirs_L[through], config.pixel_pitch_deg,
+                                          config.max_sector_deg)
+        self.lookup = build_lookup(dirs_L[through], self.cameras, owner, self.X_RL)
+        self._X_PC = [X_ML.multiply(cam.X_LC) for cam in self.cameras]
+        self._depth_cameras = [
+            DepthRenderCamera(
+                RenderCameraCore(renderer_name, cam.info(),
+                                 ClippingRange(0.01, config.max_range + 0.1), RigidTransform()),
+                DepthRange(0.02, config.max_range))
+            for cam in self.cameras]
+        self._self_filter_boxes = (np.asarray(self_filter_boxes, float).reshape(-1, 2, 3)
+                                   if config.self_filter and self_filter_boxes is not None
+                                   else None)
+
+        self.query_object_input = self.DeclareAbstractInputPort(
+            "query_object", Value(QueryObject()))
+        self._cloud_state = self.DeclareAbstractState(Value(PointCloud(0)))
+        self._rng_state = self.DeclareAbstractState(
+            Value[object](np.random.default_rng(config.seed)))
+        self.point_cloud_output = self.DeclareStateOutputPort("point_cloud", self._cloud_state)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.period, config.offset, self._scan)
+
+    @property
+    def config(self) -> LidarConfig:
+        return self._config
+
+    def render_depths(self, query_object: QueryObject) -> list[np.ndarray]:
+        """The (H, W) depth renders (m) of every camera, for the current poses."""
+        return [np.asarray(query_object.RenderDepthImage(camera, self._parent_frame_id,
+                                                         X_PC).data)[..., 0]
+                for camera, X_PC in zip(self._depth_cameras, self._X_PC)]
+
+    def scan(self, query_object: QueryObject, rng: np.random.Generator | None = None
+             ) -> np.ndarray:
+        """(N, 3) returns in R (m) of one frame; noise drawn from `rng` (none if None)."""
+        depths = self.render_depths(query_object)
+        flat = np.concatenate([d.ravel() for d in depths]) if len(depths) > 1 else depths[0].ravel()
+        ranges, dirs = sample_ranges(flat, self.lookup, self._config.interpolation)
+        noise = None
+        if rng is not None and self._config.range_noise > 0:
+            noise = rng.normal(0.0, self._config.range_noise, ranges.shape)
+        return lidar_points(ranges, dirs, self.lookup.origin, self._config.min_range,
+                            self._config.max_range, noise, self._self_filter_boxes)
+
+    def _scan(self, context, state):
+        rng = state.get_mutable_abstract_state(self._rng_state).get_mutable_value()
+        if self._config.dropout_probability > 0 and rng.random() < self._config.dropout_probability:
+            if self._config.dropout_mode == "empty":
+                state.get_mutable_abstract_state(self._cloud_state).set_value(PointCloud(0))
+            return
+        points = self.scan(self.query_object_input.Eval(context), rng)
+        state.get_mutable_abstract_state(self._cloud_state).set_value(to_point_cloud(points))
+
+
+def add_lidar(builder: DiagramBuilder, world: World, config: LidarConfig = LidarConfig(),
+              renderer_name: str = RENDERER_NAME, name: str = "lidar") -> Lidar:
+    """Adds the renderer (if missing) and a Lidar on the robot's `sensor_mount`, wired to the
+    world's SceneGraph."""
+    add_renderer(world, renderer_name)
+    plant = world.plant
+    mount = plant.GetBodyByName(SENSOR_MOUNT_FRAME, world.base)
+    lidar = builder.AddNamedSystem(name, Lidar(
+        plant.GetBodyFrameIdOrThrow(mount.index()), base_frame_pose(world, SENSOR_MOUNT_FRAME),
+        config, renderer_name, robot_boxes(world, config.self_filter_margin)))
+    builder.Connect(world.scene_graph.get_query_output_port(), lidar.query_object_input)
+    return lidar

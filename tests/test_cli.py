@@ -1,0 +1,54 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from drake_push.cli import main
+
+
+def test_run_json_plot_and_html(tmp_path, capsys):
+    plot, html = tmp_path / "trial.png", tmp_path / "replay.html"
+    code = main(["run", "--system", "tactile", "--object", "box", "--friction", "mu1",
+                 "--target", "2", "2", "--max-time", "6", "--json", "--plot", str(plot),
+                 "--html", str(html)])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("success", "end_reason", "min_distance", "sim_time", "wall_time",
+                "real_time_factor"):
+        assert key in summary
+    assert summary["end_reason"] == "timeout" and summary["sim_time"] == pytest.approx(6.0)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = html.read_text()
+    assert "<html" in text.lower() and "meshcat" in text.lower() and len(text) > 10_000
+
+
+def test_one_line_summary(capsys):
+    assert main(["run", "--object", "cylinder", "--friction", "0.3,0.35", "--target", "0",
+                 "-2", "--max-time", "3"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("tactile | cylinder | friction [0.3, 0.35] | target [0.0, -2.0]")
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--object", "sphere"], "unknown object 'sphere'"),
+    (["--target", "nan", "2"], "argument --target: expected a finite number, got 'nan'"),
+    (["--friction", "mu7"], "unknown friction set 'mu7'"),
+    (["--system", "nope"], "unknown system 'nope'"),
+    (["--max-time", "-1"], "expected a positive number"),
+])
+def test_bad_input_gives_one_clear_error(arguments, message):
+    process = subprocess.run([sys.executable, "-m", "drake_push.cli", "run", *arguments],
+                             capture_output=True, text=True, timeout=120)
+    assert process.returncode == 2
+    assert message in process.stderr
+    assert "Traceback" not in process.stderr
+
+
+def test_unknown_yaml_key_from_the_cli(tmp_path):
+    system = tmp_path / "mine.yaml"
+    system.write_text("tactile:\n  taxel_sise: 0.05\n")
+    process = subprocess.run([sys.executable, "-m", "drake_push.cli", "run", "--system",
+                              str(system)], capture_output=True, text=True, timeout=120)
+    assert process.returncode == 2 and "taxel_sise" in process.stderr
+    assert "Traceback" not in process.stderr
