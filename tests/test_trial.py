@@ -3,9 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from drake_push.control.rps import RpsMode
+from drake_push.control.rps import RpsMode, contact_points_world
 from drake_push.experiments.metrics import (
-    contact_distances,
     mean_abs_l,
     swept_angle_normalised,
     yaw_from_quaternion,
@@ -14,11 +13,10 @@ from drake_push.experiments.system import SystemConfig, load_system_config
 from drake_push.experiments.trial import configure, run_trial
 
 
-def test_contact_distance_by_hand():
+def test_contact_points_world_by_hand():
     # Base at (1, 0) facing +y: the contact [0.30, l=0.1] in R is at (1 - 0.1, 0.30) in W.
-    distance = contact_distances([[1.0, 0.0, math.pi / 2]], [[1, 0.1]], [0.9, 1.30], 0.30)
-    assert distance[0] == pytest.approx(1.0)
-    assert np.isnan(contact_distances([[0, 0, 0]], [[0, 0.0]], [1, 1], 0.30)[0])
+    points = contact_points_world([[1.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0]], [0.1, -0.2], 0.30)
+    np.testing.assert_allclose(points, [[0.9, 0.30], [0.30, -0.2]], atol=1e-15)
 
 
 def test_swept_angle_by_hand():
@@ -47,6 +45,8 @@ def test_short_trial_succeeds():
     summary, series = result.summary, result.series
     assert summary.success and summary.end_reason == "success"
     assert summary.min_distance < 0.05
+    assert np.nanmin(series["contact_distance"]) == summary.min_distance
+    assert np.isnan(series["contact_distance"][0])  # no contact at the start
     assert 20.0 < summary.sim_time < 60.0
     n = len(series["time"])
     np.testing.assert_allclose(np.diff(series["time"]), 0.1, atol=1e-9)

@@ -115,13 +115,19 @@ def wrap_angle(a: float) -> float:
     return w - 2 * math.pi if w >= math.pi else w
 
 
+def contact_points_world(base_pose, contact_l, contact_x: float) -> np.ndarray:
+    """World positions p_R + R(θ)·[contact_x, l] of contact points (m); `base_pose` (..., 3)
+    world [x, y, θ] and `contact_l` (...) broadcast together, the result is (..., 2)."""
+    base_pose = np.asarray(base_pose, dtype=float)
+    x, y, theta = base_pose[..., 0], base_pose[..., 1], base_pose[..., 2]
+    c, s = np.cos(theta), np.sin(theta)
+    l = np.asarray(contact_l, dtype=float)
+    return np.stack([x + c * contact_x - s * l, y + s * contact_x + c * l], axis=-1)
+
+
 def contact_point_error(base_pose, contact_l: float, target, p: RpsParams) -> np.ndarray:
     """d = p_T − (p_R + R(θ) p_C), world frame (m), with p_C = [contact_x, l] in the base frame."""
-    x, y, theta = np.asarray(base_pose, dtype=float)
-    c, s = math.cos(theta), math.sin(theta)
-    px, py = p.contact_x, float(contact_l)
-    contact_w = np.array([x + c * px - s * py, y + s * px + c * py])
-    return np.asarray(target, dtype=float) - contact_w
+    return np.asarray(target, dtype=float) - contact_points_world(base_pose, contact_l, p.contact_x)
 
 
 def adaptive_rate(l: float, dist: float, p: RpsParams) -> float:

@@ -4,8 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_push.control.rps import RpsMode
-from drake_push.experiments.metrics import contact_points_world
+from drake_push.control.rps import RpsMode, contact_points_world
 from drake_push.io import atomic_path
 
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
-from drake_push.control.rps import ReactivePushingController, RpsParams
+from drake_push.control.rps import ReactivePushingController, RpsParams, contact_point_error
 from drake_push.resources import data_dir
 from drake_push.sensing.tactile import TactileSkin, TactileSkinConfig
 from drake_push.sim.omni_base import OmniBase, OmniBaseConfig
@@ -99,6 +99,34 @@ def sensing_offset(config: SystemConfig) -> float:
     return max(0.0, config.tactile.period - config.world.plant.time_step)
 
 
+class ContactDistanceMonitor(LeafSystem):
+    """The true contact point's distance to the target, evaluated at the controller's update
+    instants from the same inputs, so a trial's verdict and the controller's stop agree.
+
+    Input ports: contact ([type, l], the truth), base_pose (world [x, y, θ]), target (world
+    [x, y], m). Output port (state): distance (m; NaN while there is no contact).
+    """
+
+    def __init__(self, params: RpsParams):
+        super().__init__()
+        self._params = params
+        self.contact_input_port = self.DeclareVectorInputPort("contact", 2)
+        self.base_pose_input_port = self.DeclareVectorInputPort("base_pose", 3)
+        self.target_input_port = self.DeclareVectorInputPort("target", 2)
+        state = self.DeclareDiscreteState(np.array([np.nan]))
+        self.distance_output_port = self.DeclareStateOutputPort("distance", state)
+        self.DeclarePeriodicDiscreteUpdateEvent(params.control_period, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        contact_type, l = self.contact_input_port.Eval(context)
+        distance = np.nan
+        if contact_type > 0:
+            distance = float(np.linalg.norm(contact_point_error(
+                self.base_pose_input_port.Eval(context), l, self.target_input_port.Eval(context),
+                self._params)))
+        discrete_state.set_value(0, [distance])
+
+
 @dataclass
 class PushingSystem:
     """A built pushing Diagram and handles into it."""
@@ -108,6 +136,7 @@ class PushingSystem:
     skin: TactileSkin
     controller: ReactivePushingController
     omni_base: OmniBase
+    monitor: ContactDistanceMonitor
     config: SystemConfig
 
 
@@ -149,6 +178,11 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     builder.Connect(omni_base.desired_state_output_port,
                     plant.get_desired_state_input_port(world.base))
 
+    monitor = builder.AddNamedSystem("contact_distance", ContactDistanceMonitor(config.rps))
+    builder.Connect(skin.contact_output_port, monitor.contact_input_port)
+    builder.Connect(base_pose.get_output_port(), monitor.base_pose_input_port)
+    builder.Connect(target_source.get_output_port(), monitor.target_input_port)
+
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
@@ -157,4 +191,4 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     diagram = builder.Build()
     diagram.set_name(f"drake_push_{config.contact_source}")
     return PushingSystem(diagram=diagram, world=world, skin=skin, controller=controller,
-                         omni_base=omni_base, config=config)
+                         omni_base=omni_base, monitor=monitor, config=config)

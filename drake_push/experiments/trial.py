@@ -16,9 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from drake_push.control.rps import RpsMode, contact_point_error
+from drake_push.control.rps import RpsMode
 from drake_push.experiments.metrics import (
-    contact_distances,
     mean_abs_l,
     swept_angle_normalised,
     yaw_from_quaternion,
@@ -67,8 +66,8 @@ class TrialResult:
     series keys: time (N,) s; base_pose (N, 3) world [x, y, θ]; object_pose (N, 3) world
     [x, y, yaw]; contact (N, 2) true [type, l] from the tactile skin; taxels (N, T) taxel normal
     forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after the limits;
-    rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN when there
-    is no contact).
+    rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN without
+    contact) as evaluated at the latest controller update — the very data the controller saw.
     """
 
     summary: TrialSummary
@@ -103,9 +102,10 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
     skin_context = system.skin.GetMyContextFromRoot(root)
     controller_context = system.controller.GetMyContextFromRoot(root)
     base_context = system.omni_base.GetMyContextFromRoot(root)
+    monitor_context = system.monitor.GetMyContextFromRoot(root)
 
     names = ("time", "base_pose", "object_pose", "contact", "taxels", "normal_force", "twist",
-             "rps_mode")
+             "rps_mode", "contact_distance")
     rows = {name: [] for name in names}
 
     def record(t):
@@ -119,6 +119,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
         rows["normal_force"].append(system.skin.normal_force_output_port.Eval(skin_context)[0])
         rows["twist"].append(system.omni_base.limited_twist_output_port.Eval(base_context).copy())
         rows["rps_mode"].append(int(system.controller.mode_output.Eval(controller_context)[0]))
+        rows["contact_distance"].append(
+            system.monitor.distance_output_port.Eval(monitor_context)[0])
 
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=10.0, set_visualizations_while_recording=False)
@@ -142,9 +144,7 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
             had_contact |= touching
             if had_contact and not touching and k > 0:
                 lost += limits.record_period
-            distance = np.linalg.norm(contact_point_error(rows["base_pose"][-1], contact[1],
-                                                          target, config.rps))
-            if touching and distance < limits.success_distance:
+            if rows["contact_distance"][-1] < limits.success_distance:
                 end_reason = "success"
                 break
             if rows["rps_mode"][-1] == RpsMode.STOP:
@@ -167,8 +167,6 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
 
     series = {name: np.asarray(values, dtype=float) for name, values in rows.items()}
     series["rps_mode"] = series["rps_mode"].astype(int)
-    series["contact_distance"] = contact_distances(series["base_pose"], series["contact"], target,
-                                                   config.rps.contact_x)
     summary = summarize(series, config, target, system_name, end_reason, error, wall_time)
     return TrialResult(summary=summary, series=series)
 

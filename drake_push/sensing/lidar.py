@@ -303,8 +303,8 @@ class BeamLookup:
     origin: np.ndarray
     beam_dir: np.ndarray        # (N, 3) true beam directions
     beam_scale: np.ndarray      # (N,) 1 / cos(beam, optical axis)
-    corner_index: np.ndarray    # (N, 4) bilinear neighbours
-    corner_weight: np.ndarray   # (N, 4)
+    corner_index: np.ndarray    # (4, N) bilinear neighbours
+    corner_weight: np.ndarray   # (4, N)
     pixel_index: np.ndarray     # (N,) nearest pixel
     pixel_dir: np.ndarray       # (N, 3) ray through the nearest pixel's centre
     pixel_scale: np.ndarray     # (N,) 1 / cos(pixel ray, optical axis)
@@ -318,8 +318,8 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
                  X_RL: RigidTransform) -> BeamLookup:
     """The BeamLookup of beams `dirs_L` (N, 3), beam n seen by camera `owner[n]`."""
     n = len(dirs_L)
-    corner_index = np.empty((n, 4), dtype=np.intp)
-    corner_weight = np.empty((n, 4))
+    corner_index = np.empty((4, n), dtype=np.intp)
+    corner_weight = np.empty((4, n))
     pixel_index = np.empty(n, dtype=np.intp)
     pixel_dir_L = np.empty((n, 3))
     beam_scale = np.empty(n)
@@ -338,10 +338,10 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
         i0 = np.clip(np.floor(u).astype(np.intp), 0, cam.width - 2)
         j0 = np.clip(np.floor(v).astype(np.intp), 0, cam.height - 2)
         a, b = u - i0, v - j0
-        corner_index[members] = start + np.column_stack(
+        corner_index[:, members] = start + np.stack(
             [j0 * cam.width + i0, j0 * cam.width + i0 + 1,
              (j0 + 1) * cam.width + i0, (j0 + 1) * cam.width + i0 + 1])
-        corner_weight[members] = np.column_stack(
+        corner_weight[:, members] = np.stack(
             [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b])
         i = np.clip(np.rint(u).astype(np.intp), 0, cam.width - 1)
         j = np.clip(np.rint(v).astype(np.intp), 0, cam.height - 1)
@@ -363,18 +363,17 @@ def sample_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
     """(N,) ranges (m; inf where there is no return) and (N, 3) directions in R of the beams,
     from the concatenated flattened depth renders (m; 0 or inf where there is nothing)."""
     near = depth_flat[lookup.pixel_index]
-    ranges = near * lookup.pixel_scale
-    dirs = lookup.pixel_dir.copy()
-    if interpolation == "bilinear":
-        corners = depth_flat[lookup.corner_index]
-        with np.errstate(invalid="ignore"):
-            lo, hi = corners.min(axis=1), corners.max(axis=1)
-            smooth = np.isfinite(hi) & (lo > 0) & (hi - lo <= 0.01 + 0.05 * lo)
-        blended = np.einsum("ij,ij->i", np.where(smooth[:, None], corners, 0.0),
-                            lookup.corner_weight)
-        ranges = np.where(smooth, blended * lookup.beam_scale, ranges)
-        dirs[smooth] = lookup.beam_dir[smooth]
-    ranges = np.where((near > 0) & np.isfinite(near), ranges, np.inf)
+    with np.errstate(invalid="ignore"):
+        ranges = np.where((near > 0) & (near < np.inf), near * lookup.pixel_scale, np.inf)
+    if interpolation != "bilinear":
+        return ranges, lookup.pixel_dir
+    corners = depth_flat[lookup.corner_index]
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    with np.errstate(invalid="ignore"):
+        smooth = (lo > 0) & (hi < np.inf) & (hi - lo <= 0.01 + 0.05 * lo)
+    blended = (corners * lookup.corner_weight).sum(axis=0) * lookup.beam_scale
+    ranges = np.where(smooth, blended, ranges)
+    dirs = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir)
     return ranges, dirs
 
 
@@ -385,15 +384,20 @@ def lidar_points(ranges: np.ndarray, dirs: np.ndarray, origin: np.ndarray, min_r
     self-returns inside `self_filter_boxes` (checked before noise), plus `noise` (N,) (m) along
     the beam, kept where the noisy range is within [min_range, max_range]."""
     keep = np.isfinite(ranges)
-    ranges, dirs = ranges[keep], dirs[keep]
-    if self_filter_boxes is not None and len(self_filter_boxes):
-        own = points_in_boxes(origin + ranges[:, None] * dirs, self_filter_boxes)
-        ranges, dirs = ranges[~own], dirs[~own]
-        keep[np.flatnonzero(keep)[own]] = False
     if noise is not None:
-        ranges = ranges + noise[keep]
+        noise = noise[keep]
+    ranges, dirs = ranges[keep], dirs[keep]
+    points = origin + ranges[:, None] * dirs
+    if self_filter_boxes is not None and len(self_filter_boxes):
+        own = points_in_boxes(points, self_filter_boxes)
+        if own.any():
+            ranges, dirs, points = ranges[~own], dirs[~own], points[~own]
+            noise = None if noise is None else noise[~own]
+    if noise is not None:
+        ranges = ranges + noise
+        points = points + noise[:, None] * dirs
     ok = (ranges >= min_range) & (ranges <= max_range)
-    return origin + ranges[ok, None] * dirs[ok]
+    return points if ok.all() else points[ok]
 
 
 def to_point_cloud(points: np.ndarray) -> PointCloud:

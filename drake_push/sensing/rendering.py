@@ -148,8 +148,17 @@ def robot_boxes(world: World, margin: float = 0.0) -> np.ndarray:
 
 def points_in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """(N,) bool: which of the (N, 3) points lie inside any of the (K, 2, 3) boxes."""
-    points = np.asarray(points, dtype=float)
-    inside = np.zeros(len(points), dtype=bool)
-    for lo, hi in boxes:
-        inside |= np.all((points >= lo) & (points <= hi), axis=1)
+    x, y, z = np.ascontiguousarray(np.asarray(points, dtype=float).T)
+    inside = np.zeros(len(x), dtype=bool)
+    boxes = np.asarray(boxes, dtype=float).reshape(-1, 2, 3)
+    if not len(boxes):
+        return inside
+    lo, hi = boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)
+    near = np.flatnonzero((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+                          & (z >= lo[2]) & (z <= hi[2]))
+    if near.size:
+        p = np.column_stack([x[near], y[near], z[near]])
+        hit = np.any(np.all((p[:, None, :] >= boxes[None, :, 0])
+                            & (p[:, None, :] <= boxes[None, :, 1]), axis=2), axis=1)
+        inside[near] = hit
     return inside
