@@ -20,7 +20,15 @@ def test_shipped_systems_load():
 def test_unknown_yaml_key_is_named(tmp_path):
     path = tmp_path / "typo.yaml"
     path.write_text("rps:\n  k_vv: 0.2\n")
-    with pytest.raises(ValueError, match=r"invalid system file .*typo.yaml.*k_vv"):
+    with pytest.raises(ValueError, match=r"invalid system file .*typo.yaml: unknown key rps.k_vv "
+                                         r"\(known in RpsParams: k_v, eta"):
+        load_system_config(path)
+
+
+def test_malformed_yaml_is_reported(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("tactile: [1\n")
+    with pytest.raises(ValueError, match="invalid system file .*broken.yaml"):
         load_system_config(path)
 
 

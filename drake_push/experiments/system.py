@@ -6,12 +6,13 @@ a target into one Diagram: world (plant + scene graph), OmniBase, TactileSkin an
 the RPS `contact` input wired to the system's `contact_source`.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
@@ -68,6 +69,22 @@ class SystemConfig:
         self.trial.validate()
 
 
+def _unknown_keys(data, schema, prefix: str = "") -> list[str]:
+    """Dotted names of the keys of `data` that are not fields of the dataclass `schema`, each
+    with the fields it could have meant."""
+    if not (isinstance(data, dict) and dataclasses.is_dataclass(schema)):
+        return []
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    problems = []
+    for key, value in data.items():
+        if key not in fields:
+            problems.append(f"{prefix}{key} (known in {schema.__name__}: "
+                            f"{', '.join(fields)})")
+        else:
+            problems += _unknown_keys(value, fields[key].type, f"{prefix}{key}.")
+    return problems
+
+
 def available_systems() -> list[str]:
     """Names of the shipped system YAMLs."""
     return sorted(p.stem for p in data_dir("systems").glob("*.yaml"))
@@ -83,6 +100,12 @@ def load_system_config(name_or_path: str | Path) -> SystemConfig:
                              f"{available_systems()} or a path to a .yaml file")
     elif not path.is_file():
         raise ValueError(f"system file {str(path)!r} does not exist")
+    try:
+        unknown = _unknown_keys(yaml_load_file(str(path)) or {}, SystemConfig)
+    except Exception as error:  # PyYAML's parser errors share no base class with ours
+        raise ValueError(f"invalid system file {path}: {error}".replace("\n", " ")) from None
+    if unknown:
+        raise ValueError(f"invalid system file {path}: unknown key {'; '.join(unknown)}")
     try:
         config = yaml_load_typed(schema=SystemConfig, filename=str(path),
                                  defaults=SystemConfig())

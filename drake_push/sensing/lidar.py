@@ -64,6 +64,9 @@ OS0_32_ELEVATIONS_DEG = (
 
 SENSOR_MOUNT_FRAME = "sensor_mount"
 DROPOUT_MODES = ("hold", "empty")
+SMOOTH_TOLERANCE = 0.02
+"""Largest second difference of inverse depth, relative to the inverse depth, across the 4 x 4
+pixels around a beam for which the depth is interpolated (else the nearest pixel is used)."""
 INTERPOLATIONS = ("bilinear", "nearest")
 
 
@@ -251,7 +254,7 @@ def _camera_rotation(axis: np.ndarray) -> RotationMatrix:
 
 
 def fit_cameras(dirs_L: np.ndarray, pixel_pitch_deg: float, max_sector_deg: float,
-                margin_px: int = 2) -> tuple[list[LidarCamera], np.ndarray]:
+                margin_px: int = 3) -> tuple[list[LidarCamera], np.ndarray]:
     """Cameras whose images contain every beam of `dirs_L` (N, 3), and (N,) the camera of each.
 
     The beams are split into ceil(azimuth span / max_sector_deg) equal azimuth sectors; each
@@ -303,8 +306,8 @@ class BeamLookup:
     origin: np.ndarray
     beam_dir: np.ndarray        # (N, 3) true beam directions
     beam_scale: np.ndarray      # (N,) 1 / cos(beam, optical axis)
-    corner_index: np.ndarray    # (4, N) bilinear neighbours
-    corner_weight: np.ndarray   # (4, N)
+    corner_weight: np.ndarray   # (4, N) bilinear weights of the beam's 2 x 2 pixel block
+    line_index: np.ndarray      # (4, 4, N) two rows and two columns of 4 pixels through them
     pixel_index: np.ndarray     # (N,) nearest pixel
     pixel_dir: np.ndarray       # (N, 3) ray through the nearest pixel's centre
     pixel_scale: np.ndarray     # (N,) 1 / cos(pixel ray, optical axis)
@@ -318,8 +321,8 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
                  X_RL: RigidTransform) -> BeamLookup:
     """The BeamLookup of beams `dirs_L` (N, 3), beam n seen by camera `owner[n]`."""
     n = len(dirs_L)
-    corner_index = np.empty((4, n), dtype=np.intp)
     corner_weight = np.empty((4, n))
+    line_index = np.empty((4, 4, n), dtype=np.intp)
     pixel_index = np.empty(n, dtype=np.intp)
     pixel_dir_L = np.empty((n, 3))
     beam_scale = np.empty(n)
@@ -335,14 +338,15 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
         u = cx + cam.focal * d_C[:, 0] / d_C[:, 2]
         v = cy + cam.focal * d_C[:, 1] / d_C[:, 2]
         beam_scale[members] = 1.0 / d_C[:, 2]
-        i0 = np.clip(np.floor(u).astype(np.intp), 0, cam.width - 2)
-        j0 = np.clip(np.floor(v).astype(np.intp), 0, cam.height - 2)
+        i0 = np.clip(np.floor(u).astype(np.intp), 1, cam.width - 3)
+        j0 = np.clip(np.floor(v).astype(np.intp), 1, cam.height - 3)
         a, b = u - i0, v - j0
-        corner_index[:, members] = start + np.stack(
-            [j0 * cam.width + i0, j0 * cam.width + i0 + 1,
-             (j0 + 1) * cam.width + i0, (j0 + 1) * cam.width + i0 + 1])
         corner_weight[:, members] = np.stack(
             [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b])
+        steps = np.arange(-1, 3)[:, None]
+        for row in range(2):
+            line_index[row][:, members] = start + (j0 + row) * cam.width + i0 + steps
+            line_index[2 + row][:, members] = start + (j0 + steps) * cam.width + i0 + row
         i = np.clip(np.rint(u).astype(np.intp), 0, cam.width - 1)
         j = np.clip(np.rint(v).astype(np.intp), 0, cam.height - 1)
         pixel_index[members] = start + j * cam.width + i
@@ -353,8 +357,9 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
         start += cam.width * cam.height
     R_RL = X_RL.rotation().matrix()
     return BeamLookup(origin=X_RL.translation().copy(), beam_dir=dirs_L @ R_RL.T,
-                      beam_scale=beam_scale, corner_index=corner_index,
-                      corner_weight=corner_weight, pixel_index=pixel_index,
+                      beam_scale=beam_scale,
+                      corner_weight=corner_weight, line_index=line_index,
+                      pixel_index=pixel_index,
                       pixel_dir=pixel_dir_L @ R_RL.T, pixel_scale=pixel_scale)
 
 
@@ -367,11 +372,19 @@ def sample_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
         ranges = np.where((near > 0) & (near < np.inf), near * lookup.pixel_scale, np.inf)
     if interpolation != "bilinear":
         return ranges, lookup.pixel_dir
-    corners = depth_flat[lookup.corner_index]
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    with np.errstate(invalid="ignore"):
-        smooth = (lo > 0) & (hi < np.inf) & (hi - lo <= 0.01 + 0.05 * lo)
-    blended = (corners * lookup.corner_weight).sum(axis=0) * lookup.beam_scale
+    # One smooth surface around the beam: the inverse depth, which is affine in the pixel
+    # coordinates on a plane, has (almost) no second difference along the two rows and two
+    # columns of four pixels through the beam's 2 x 2 block. There 1/depth is interpolated
+    # bilinearly (exact on planes, however oblique).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = 1.0 / depth_flat[lookup.line_index]
+        curvature = np.abs(inverse[:, :-2] - 2.0 * inverse[:, 1:-1] + inverse[:, 2:])
+        level = inverse[:, 1:3].min(axis=(0, 1))
+        smooth = (np.isfinite(inverse).all(axis=(0, 1)) & (level > 0)
+                  & (curvature.max(axis=(0, 1)) <= SMOOTH_TOLERANCE * level))
+        w = lookup.corner_weight
+        blended = lookup.beam_scale / (w[0] * inverse[0, 1] + w[1] * inverse[0, 2]
+                                       + w[2] * inverse[1, 1] + w[3] * inverse[1, 2])
     ranges = np.where(smooth, blended, ranges)
     dirs = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir)
     return ranges, dirs

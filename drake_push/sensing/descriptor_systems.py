@@ -1,0 +1,209 @@
+"""Drake Systems that turn sensor frames into the S = 12 proximity descriptor at the sensor rate.
+
+`LidarDescriptor`: a base-frame cloud -> `proximity_descriptor` (the paper's LiDAR path).
+`RgbdDescriptor`: colour + depth (+ label) -> segment the pushed object -> Canny edges of the
+masked image -> back-project with the intrinsics and depth -> base frame -> `edge_descriptor`
+(the paper's RGB-D path). The math is in plain functions (`rgbd_edge_points`) and in
+`drake_push.sensing.descriptor`; the Systems only move data between ports.
+
+Both Systems sample their inputs in a periodic event (`period`, `offset`): give them the sensor's
+period and an offset a little after the sensor's frame times, or they read the previous frame.
+An empty, all-NaN/inf or all-outside-ROI input gives the empty descriptor (x_max - start_x in
+every column).
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+
+from drake_push.sensing.descriptor import (
+    DescriptorConfig,
+    backproject,
+    edge_descriptor,
+    edge_pixels,
+    proximity_descriptor,
+    transform_points,
+)
+from drake_push.sensing.segmentation import (
+    CameraModel,
+    DepthSegmenter,
+    DepthSegmenterConfig,
+    LabelSegmenter,
+    Segmenter,
+)
+
+SEGMENTERS = ("depth", "label")
+
+
+def _check_timing(name: str, period: float, offset: float) -> None:
+    for key, value in (("period", period), ("offset", offset)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{name}.{key} must be a finite number, got {value!r}")
+    if period <= 0:
+        raise ValueError(f"{name}.period must be > 0 s, got {period}")
+    if offset < 0:
+        raise ValueError(f"{name}.offset must be >= 0 s, got {offset}")
+
+
+@dataclass
+class RgbdDescriptorConfig:
+    """How the RGB-D path finds the object's edges."""
+
+    segmenter: str = "depth"
+    """"depth" (DepthSegmenter, no labels) or "label" (the simulator's label image)."""
+    depth_segmenter: DepthSegmenterConfig = field(default_factory=DepthSegmenterConfig)
+    canny_low: float = 50.0
+    canny_high: float = 150.0
+    """cv2.Canny hysteresis thresholds on the grey masked image."""
+    edge_dilate_px: int = 3
+    """Edges are kept within the mask dilated by this many pixels (see `edge_pixels`)."""
+
+    def validate(self) -> "RgbdDescriptorConfig":
+        if self.segmenter not in SEGMENTERS:
+            raise ValueError(f"rgbd_descriptor.segmenter must be one of {SEGMENTERS}, got "
+                             f"{self.segmenter!r}")
+        self.depth_segmenter.validate()
+        for name in ("canny_low", "canny_high"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"rgbd_descriptor.{name} must be a number >= 0, got {value!r}")
+        if self.canny_low > self.canny_high:
+            raise ValueError(f"rgbd_descriptor.canny_low must be <= canny_high, got "
+                             f"{self.canny_low} > {self.canny_high}")
+        if not isinstance(self.edge_dilate_px, int) or self.edge_dilate_px < 0:
+            raise ValueError(f"rgbd_descriptor.edge_dilate_px must be an integer >= 0, got "
+                             f"{self.edge_dilate_px!r}")
+        return self
+
+
+def rgbd_edge_points(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
+                     X_RC, low: float = 50.0, high: float = 150.0,
+                     dilate_px: int = 3) -> np.ndarray:
+    """(N, 3) base-frame points (m) of the Canny edges of the masked object.
+
+    The mask is eroded by one pixel before masking so that the silhouette's edge pixels fall on
+    the object (where the depth is the object's), and only edge pixels inside the mask are
+    back-projected. `K` uses pixel-index coordinates (`rendering.pixel_intrinsics`); `X_RC` is
+    the optical frame's pose in R.
+    """
+    import cv2
+
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return np.empty((0, 3))
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    uv = edge_pixels(color, inner if inner.any() else mask, low, high, dilate_px)
+    if len(uv):
+        uv = uv[mask[uv[:, 1], uv[:, 0]]]
+    return transform_points(X_RC, backproject(depth, uv, K))
+
+
+def _depth_array(image) -> np.ndarray:
+    data = np.asarray(image.data)
+    return data[..., 0] if data.ndim == 3 else data
+
+
+class LidarDescriptor(LeafSystem):
+    """The LiDAR path: cloud -> S proximity-vector norms, sampled every `period` seconds.
+
+    Input ports:
+      point_cloud: Drake PointCloud, xyz in the base frame R (m).
+    Output ports (state):
+      descriptor: (S,) norms ||P_end_s - P_start_s|| (m).
+    """
+
+    def __init__(self, config: DescriptorConfig = DescriptorConfig(), period: float = 0.1,
+                 offset: float = 0.0):
+        super().__init__()
+        self._config = config.validate()
+        _check_timing("lidar_descriptor", period, offset)
+        self.point_cloud_input = self.DeclareAbstractInputPort("point_cloud",
+                                                               Value(PointCloud(0)))
+        self._descriptor_state = self.DeclareDiscreteState(config.empty_descriptor())
+        self.descriptor_output = self.DeclareStateOutputPort("descriptor",
+                                                             self._descriptor_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+
+    def _update(self, context, discrete_state):
+        cloud = self.point_cloud_input.Eval(context)
+        discrete_state.set_value(self._descriptor_state,
+                                 proximity_descriptor(cloud.xyzs().T, self._config))
+
+
+class RgbdDescriptor(LeafSystem):
+    """The RGB-D path: segment, edges, back-project -> S norms, sampled every `period` seconds.
+
+    Input ports:
+      color_image: ImageRgba8U.
+      depth_image: ImageDepth32F, depth along the optical axis (m).
+      label_image: ImageLabel16I (only needed by the "label" segmenter; may stay unconnected).
+    Output ports (state):
+      descriptor: (S,) norms (m), min-x edge point per column.
+      mask: (H, W) bool numpy mask of the object.
+      edge_points: (N, 3) numpy edge points in the base frame R (m).
+
+    `camera` gives the intrinsics and the camera pose in R; `labels` the object's render labels
+    (for the "label" segmenter); `exclude_boxes` the robot's own volume (for "depth"). A given
+    `segmenter` replaces the one named in `config`. The segmenter's tracking state lives in the
+    Context (each new Context starts from a freshly reset copy).
+    """
+
+    def __init__(self, camera: CameraModel, descriptor: DescriptorConfig = DescriptorConfig(),
+                 config: RgbdDescriptorConfig = RgbdDescriptorConfig(), period: float = 0.1,
+                 offset: float = 0.0, labels=None, exclude_boxes=None,
+                 segmenter: Segmenter | None = None):
+        super().__init__()
+        self._descriptor = descriptor.validate()
+        self._config = config.validate()
+        _check_timing("rgbd_descriptor", period, offset)
+        self._camera = camera
+        if segmenter is None:
+            if config.segmenter == "label":
+                if labels is None:
+                    raise ValueError("rgbd_descriptor.segmenter 'label' needs the object's "
+                                     "render labels (labels=...)")
+                segmenter = LabelSegmenter(labels)
+            else:
+                segmenter = DepthSegmenter(config.depth_segmenter)
+        segmenter.reset(camera, descriptor, exclude_boxes)
+        w, h = camera.width, camera.height
+        self.color_image_input = self.DeclareAbstractInputPort("color_image",
+                                                               Value(ImageRgba8U(w, h)))
+        self.depth_image_input = self.DeclareAbstractInputPort("depth_image",
+                                                               Value(ImageDepth32F(w, h)))
+        self.label_image_input = self.DeclareAbstractInputPort("label_image",
+                                                               Value(ImageLabel16I(w, h)))
+        self._descriptor_state = self.DeclareDiscreteState(descriptor.empty_descriptor())
+        self._segmenter_state = self.DeclareAbstractState(Value[object](segmenter))
+        self._mask_state = self.DeclareAbstractState(Value[object](np.zeros((h, w), bool)))
+        self._edge_state = self.DeclareAbstractState(Value[object](np.empty((0, 3))))
+        self.descriptor_output = self.DeclareStateOutputPort("descriptor",
+                                                             self._descriptor_state)
+        self.mask_output = self.DeclareStateOutputPort("mask", self._mask_state)
+        self.edge_points_output = self.DeclareStateOutputPort("edge_points", self._edge_state)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
+
+    def _update(self, context, state):
+        color = np.asarray(self.color_image_input.Eval(context).data)
+        depth = _depth_array(self.depth_image_input.Eval(context))
+        label = (_depth_array(self.label_image_input.Eval(context))
+                 if self.label_image_input.HasValue(context) else None)
+        segmenter = state.get_mutable_abstract_state(self._segmenter_state).get_mutable_value()
+        if color.shape[:2] != depth.shape or depth.shape != (self._camera.height,
+                                                             self._camera.width):
+            raise ValueError(f"RgbdDescriptor expects {self._camera.width} x "
+                             f"{self._camera.height} images, got colour {color.shape} and depth "
+                             f"{depth.shape}")
+        mask = segmenter.segment(color, depth, label)
+        cfg = self._config
+        points = rgbd_edge_points(color, depth, mask, self._camera.K, self._camera.X_RC,
+                                  cfg.canny_low, cfg.canny_high, cfg.edge_dilate_px)
+        state.get_mutable_discrete_state().set_value(
+            self._descriptor_state, edge_descriptor(points, self._descriptor))
+        state.get_mutable_abstract_state(self._mask_state).set_value(mask)
+        state.get_mutable_abstract_state(self._edge_state).set_value(points)

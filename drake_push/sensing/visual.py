@@ -1,0 +1,124 @@
+"""The visual sensors of a pushing system, added to a Diagram in one call.
+
+    sensors = add_visual_sensors(builder, world, VisualSensorsConfig())
+    builder.Connect(sensors.lidar_descriptor, cpm.descriptor_input)
+
+adds a headless RenderEngineVtk (and a rendered floor) to the world's SceneGraph, the OS0-32
+`Lidar` and its `LidarDescriptor`, and the D435i `RgbdCamera` and its `RgbdDescriptor`, all on
+the robot's `sensor_mount` and all at 10 Hz. The plant must already be finalized (`add_world`
+does that) and the Diagram not yet built.
+
+Timing: the sensors capture at `offset + k · period`; the descriptor Systems read the frame
+`processing_delay` later, so `lidar_descriptor` / `rgbd_descriptor` hold the descriptor of the
+frame captured at t from t + processing_delay on. A disabled sensor costs nothing and its ports
+are None.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+
+from drake_push.sensing.descriptor import DescriptorConfig
+from drake_push.sensing.descriptor_systems import (
+    LidarDescriptor,
+    RgbdDescriptor,
+    RgbdDescriptorConfig,
+)
+from drake_push.sensing.lidar import Lidar, LidarConfig, add_lidar
+from drake_push.sensing.rendering import RENDERER_NAME, add_renderer, object_labels, robot_boxes
+from drake_push.sensing.rgbd import RgbdCamera, RgbdCameraConfig, add_rgbd_camera
+from drake_push.sensing.segmentation import CameraModel
+from drake_push.sim.world import World
+
+
+@dataclass
+class VisualSensorsConfig:
+    """Which visual sensors a system carries and how they are set up."""
+
+    lidar_enabled: bool = True
+    rgbd_enabled: bool = True
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    rgbd: RgbdCameraConfig = field(default_factory=RgbdCameraConfig)
+    descriptor: DescriptorConfig = field(default_factory=DescriptorConfig)
+    """ROI and voxel grid of both descriptors."""
+    rgbd_descriptor: RgbdDescriptorConfig = field(default_factory=RgbdDescriptorConfig)
+    processing_delay: float = 0.005
+    """Time from a sensor frame to its descriptor (s); must be less than the sensor period."""
+
+    def validate(self) -> "VisualSensorsConfig":
+        for name in ("lidar_enabled", "rgbd_enabled"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"visual_sensors.{name} must be true or false, got "
+                                 f"{getattr(self, name)!r}")
+        self.lidar.validate()
+        self.rgbd.validate()
+        self.descriptor.validate()
+        self.rgbd_descriptor.validate()
+        delay = self.processing_delay
+        if not isinstance(delay, (int, float)) or not math.isfinite(delay) or delay < 0:
+            raise ValueError(f"visual_sensors.processing_delay must be a number >= 0 s, got "
+                             f"{delay!r}")
+        for name in ("lidar", "rgbd"):
+            period = getattr(self, name).period
+            if getattr(self, f"{name}_enabled") and not delay < period:
+                raise ValueError(f"visual_sensors.processing_delay must be < {name}.period = "
+                                 f"{period} s, got {delay}")
+        if self.rgbd_enabled and self.rgbd_descriptor.segmenter == "label" \
+                and not self.rgbd.render_label:
+            raise ValueError("visual_sensors.rgbd_descriptor.segmenter 'label' needs "
+                             "rgbd.render_label = true")
+        return self
+
+
+@dataclass
+class VisualSensors:
+    """Handles into the added sensors. Ports are None for a disabled sensor."""
+
+    lidar: Lidar | None
+    rgbd_camera: RgbdCamera | None
+    lidar_descriptor_system: LidarDescriptor | None
+    rgbd_descriptor_system: RgbdDescriptor | None
+    lidar_cloud: OutputPort | None
+    """PointCloud of the LiDAR frame, base frame R (m)."""
+    lidar_descriptor: OutputPort | None
+    """(S,) LiDAR proximity-vector norms (m)."""
+    rgbd_descriptor: OutputPort | None
+    """(S,) RGB-D edge proximity norms (m)."""
+    rgbd_mask: OutputPort | None
+    """(H, W) bool mask of the segmented object."""
+    renderer_name: str
+
+
+def add_visual_sensors(builder: DiagramBuilder, world: World,
+                       config: VisualSensorsConfig = VisualSensorsConfig()) -> VisualSensors:
+    """Adds the renderer, the LiDAR, the RGB-D camera and their descriptor Systems for `world`
+    (whose plant is finalized) to `builder`; see the module docstring."""
+    config.validate()
+    renderer = add_renderer(world, RENDERER_NAME)
+    lidar = rgbd = lidar_desc = rgbd_desc = None
+    if config.lidar_enabled:
+        lidar = add_lidar(builder, world, config.lidar, renderer)
+        lidar_desc = builder.AddNamedSystem("lidar_descriptor", LidarDescriptor(
+            config.descriptor, config.lidar.period,
+            config.lidar.offset + config.processing_delay))
+        builder.Connect(lidar.point_cloud_output, lidar_desc.point_cloud_input)
+    if config.rgbd_enabled:
+        rgbd = add_rgbd_camera(builder, world, config.rgbd, renderer)
+        camera = CameraModel(rgbd.K, rgbd.X_RC, config.rgbd.width, config.rgbd.height)
+        rgbd_desc = builder.AddNamedSystem("rgbd_descriptor", RgbdDescriptor(
+            camera, config.descriptor, config.rgbd_descriptor, config.rgbd.period,
+            config.rgbd.offset + config.processing_delay, labels=object_labels(world),
+            exclude_boxes=robot_boxes(world)))
+        builder.Connect(rgbd.color_image_output, rgbd_desc.color_image_input)
+        builder.Connect(rgbd.depth_image_output, rgbd_desc.depth_image_input)
+        if rgbd.label_image_output is not None:
+            builder.Connect(rgbd.label_image_output, rgbd_desc.label_image_input)
+    return VisualSensors(
+        lidar=lidar, rgbd_camera=rgbd, lidar_descriptor_system=lidar_desc,
+        rgbd_descriptor_system=rgbd_desc,
+        lidar_cloud=None if lidar is None else lidar.point_cloud_output,
+        lidar_descriptor=None if lidar_desc is None else lidar_desc.descriptor_output,
+        rgbd_descriptor=None if rgbd_desc is None else rgbd_desc.descriptor_output,
+        rgbd_mask=None if rgbd_desc is None else rgbd_desc.mask_output,
+        renderer_name=renderer)
