@@ -129,7 +129,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=steps, unit="step", desc="simulating", leave=False)
+        bar = tqdm(total=round(limits.max_time), unit="sim s", desc="simulating", leave=False,
+                   bar_format="{desc}: {n:.0f}/{total} sim s |{bar}| {elapsed}<{remaining}")
     end_reason, error, had_contact, lost = "timeout", "", False, 0.0
     wall_start = time.perf_counter()
     try:
@@ -154,7 +155,7 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
                 end_reason = "contact_lost"
                 break
             if bar is not None:
-                bar.update(1)
+                bar.update(limits.record_period)
     except RuntimeError as exception:
         end_reason, error = "error", str(exception).splitlines()[0]
     finally:
