@@ -29,12 +29,12 @@
       <material name="plate"><color rgba="0.7 0.7 0.72 1"/></material>
     </visual>
     <visual>
-      <origin xyz="0.20 0.22 -0.373" rpy="1.5708 0 0"/>
+      <origin xyz="0.17 0.22 -0.373" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.127" length="0.10"/></geometry>
       <material name="wheel"><color rgba="0.05 0.05 0.05 1"/></material>
     </visual>
     <visual>
-      <origin xyz="0.20 -0.22 -0.373" rpy="1.5708 0 0"/>
+      <origin xyz="0.17 -0.22 -0.373" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.127" length="0.10"/></geometry>
       <material name="wheel"><color rgba="0.05 0.05 0.05 1"/></material>
     </visual>

@@ -19,6 +19,7 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from drake_push.control.rps import ReactivePushingController, RpsParams, contact_point_error
 from drake_push.resources import data_dir
 from drake_push.sensing.tactile import TactileSkin, TactileSkinConfig
+from drake_push.sensing.visual import VisualSensors, VisualSensorsConfig, add_visual_sensors
 from drake_push.sim.omni_base import OmniBase, OmniBaseConfig
 from drake_push.sim.world import World, WorldConfig, add_world
 
@@ -57,6 +58,14 @@ class SystemConfig:
     tactile: TactileSkinConfig = field(default_factory=TactileSkinConfig)
     rps: RpsParams = field(default_factory=RpsParams)
     trial: TrialLimits = field(default_factory=TrialLimits)
+    record_sensors: bool = False
+    """Carry the LiDAR and RGB-D camera of `sensors` as passive recorders (the paper's
+    data-collection set-up): the trial series gain `lidar_descriptor` and `rgbd_descriptor`."""
+    record_clouds: bool = False
+    """With `record_sensors`, also keep the raw LiDAR clouds in the series."""
+    sensors: VisualSensorsConfig = field(default_factory=VisualSensorsConfig)
+    """The visual sensors. Their frame offsets are set by the system so that each descriptor is
+    ready when the skin samples (see `sensing_offset`)."""
 
     def validate(self) -> None:
         if self.contact_source not in CONTACT_SOURCES:
@@ -67,6 +76,11 @@ class SystemConfig:
         self.tactile.validate()
         self.rps.validate()
         self.trial.validate()
+        for name in ("record_sensors", "record_clouds"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.record_sensors:
+            self.sensors.validate()
 
 
 def _unknown_keys(data, schema, prefix: str = "") -> list[str]:
@@ -150,6 +164,16 @@ class ContactDistanceMonitor(LeafSystem):
         discrete_state.set_value(0, [distance])
 
 
+def aligned_sensors(config: SystemConfig) -> VisualSensorsConfig:
+    """`config.sensors` with frame offsets such that each descriptor becomes ready at the skin's
+    sampling instants, so a recorded sample pairs a descriptor with the contact it shows."""
+    sensors = config.sensors
+    offset = max(0.0, sensing_offset(config) - sensors.processing_delay)
+    return dataclasses.replace(
+        sensors, lidar=dataclasses.replace(sensors.lidar, offset=offset),
+        rgbd=dataclasses.replace(sensors.rgbd, offset=offset))
+
+
 @dataclass
 class PushingSystem:
     """A built pushing Diagram and handles into it."""
@@ -161,6 +185,8 @@ class PushingSystem:
     omni_base: OmniBase
     monitor: ContactDistanceMonitor
     config: SystemConfig
+    sensors: VisualSensors | None = None
+    """The recording visual sensors, when `config.record_sensors`."""
 
 
 def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
@@ -206,6 +232,10 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     builder.Connect(base_pose.get_output_port(), monitor.base_pose_input_port)
     builder.Connect(target_source.get_output_port(), monitor.target_input_port)
 
+    sensors = None
+    if config.record_sensors:
+        sensors = add_visual_sensors(builder, world, aligned_sensors(config))
+
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
@@ -214,4 +244,4 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     diagram = builder.Build()
     diagram.set_name(f"drake_push_{config.contact_source}")
     return PushingSystem(diagram=diagram, world=world, skin=skin, controller=controller,
-                         omni_base=omni_base, monitor=monitor, config=config)
+                         omni_base=omni_base, monitor=monitor, config=config, sensors=sensors)

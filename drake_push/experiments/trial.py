@@ -68,6 +68,9 @@ class TrialResult:
     forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after the limits;
     rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN without
     contact) as evaluated at the latest controller update — the very data the controller saw.
+    With `record_sensors`: lidar_descriptor and rgbd_descriptor (N, S) proximity norms (m); with
+    `record_clouds` too: lidar_cloud_points (P, 3) base-frame points of all samples stacked and
+    lidar_cloud_counts (N,) points per sample.
     """
 
     summary: TrialSummary
@@ -106,6 +109,14 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
 
     names = ("time", "base_pose", "object_pose", "contact", "taxels", "normal_force", "twist",
              "rps_mode", "contact_distance")
+    sensors = system.sensors
+    sensor_ports = {}
+    if sensors is not None:
+        sensor_ports = {name: port for name, port in (
+            ("lidar_descriptor", sensors.lidar_descriptor),
+            ("rgbd_descriptor", sensors.rgbd_descriptor)) if port is not None}
+        names += tuple(sensor_ports)
+    clouds = [] if sensors is not None and config.record_clouds and sensors.lidar_cloud else None
     rows = {name: [] for name in names}
 
     def record(t):
@@ -121,6 +132,11 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
         rows["rps_mode"].append(int(system.controller.mode_output.Eval(controller_context)[0]))
         rows["contact_distance"].append(
             system.monitor.distance_output_port.Eval(monitor_context)[0])
+        for name, port in sensor_ports.items():
+            rows[name].append(port.Eval(port.get_system().GetMyContextFromRoot(root)).copy())
+        if clouds is not None:
+            lidar_context = sensors.lidar.GetMyContextFromRoot(root)
+            clouds.append(sensors.lidar_cloud.Eval(lidar_context).xyzs().T.copy())
 
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=10.0, set_visualizations_while_recording=False)
@@ -168,6 +184,10 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
 
     series = {name: np.asarray(values, dtype=float) for name, values in rows.items()}
     series["rps_mode"] = series["rps_mode"].astype(int)
+    if clouds is not None:
+        series["lidar_cloud_points"] = (np.concatenate(clouds) if clouds
+                                        else np.zeros((0, 3), np.float32))
+        series["lidar_cloud_counts"] = np.array([len(c) for c in clouds], dtype=int)
     summary = summarize(series, config, target, system_name, end_reason, error, wall_time)
     return TrialResult(summary=summary, series=series)
 

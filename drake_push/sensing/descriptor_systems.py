@@ -103,7 +103,7 @@ def rgbd_edge_points(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: 
     return transform_points(X_RC, backproject(depth, uv, K))
 
 
-def _depth_array(image) -> np.ndarray:
+def _single_channel(image) -> np.ndarray:
     data = np.asarray(image.data)
     return data[..., 0] if data.ndim == 3 else data
 
@@ -190,8 +190,8 @@ class RgbdDescriptor(LeafSystem):
 
     def _update(self, context, state):
         color = np.asarray(self.color_image_input.Eval(context).data)
-        depth = _depth_array(self.depth_image_input.Eval(context))
-        label = (_depth_array(self.label_image_input.Eval(context))
+        depth = _single_channel(self.depth_image_input.Eval(context))
+        label = (_single_channel(self.label_image_input.Eval(context))
                  if self.label_image_input.HasValue(context) else None)
         segmenter = state.get_mutable_abstract_state(self._segmenter_state).get_mutable_value()
         if color.shape[:2] != depth.shape or depth.shape != (self._camera.height,

@@ -10,10 +10,15 @@ cameras are fitted to exactly those beams: the beams are split by azimuth into a
 `max_sector_deg` allows (two for the default mount), one camera per sector. A frame therefore
 holds the returns of the ROI's beams — including where they end beyond the ROI — not a 360° scan.
 
-Sampling: bilinear depth interpolation where the four neighbouring pixels lie on one surface;
-at a depth discontinuity the nearest pixel is used and the return is placed on that pixel's own
-ray (at most half a pixel from the beam), so no "flying" points are invented between a
-foreground edge and the background.
+Sampling: where the 4 x 4 pixels around a beam lie on one smooth surface (the inverse depth,
+affine in the pixel coordinates on any plane, has no second difference there), 1/depth is
+interpolated bilinearly, which is exact on planes however oblique. Elsewhere — silhouettes,
+creases, grazing faces — the nearest pixel is used and the return is placed on that pixel's own
+ray (at most half a pixel, 0.25° by default, from the beam), so every return lies on a rendered
+surface and no "flying" points are invented between a foreground edge and the background. The
+price is that a beam grazing a silhouette may hit or miss it half a pixel early; a descriptor
+column that holds only such a sliver of the object can then differ by a cell from an ideal ray
+cast (see `tests/test_lidar.py`).
 
 Beam table: the 32 `beam_altitude_angles` of a real OS-0-32-U1 (uniform beams, +43.88° to
 −45.40°) from the calibration file `tests/pcaps/OS-0-32-U1_v2.2.0_1024x10.json` shipped with
@@ -118,7 +123,11 @@ class LidarConfig:
 
     Default mount: at the `sensor_mount` origin, (0.20, 0, 0.60) in R, i.e. 1.10 m above the
     floor, spin axis pitched 45° forward, so the beams span 1°–90° below the horizon straight
-    ahead and every beam through the ROI exists.
+    ahead and every beam through the ROI exists. On the projection plane h_b (the top plate,
+    z = 0 in R) the beam rings straight ahead are 3.2 cm (at x = 0.32) to 4.2 cm (at x = 0.61)
+    apart (`beam_spacing_on_plane`): the paper's g_x = 2 cm, "slightly above the beam spacing",
+    is below it for this mount; the spacing scales with the LiDAR's height above the plane, and
+    ~2 cm near the bumper needs the LiDAR ~0.35 m above the plate.
     """
 
     period: float = 0.1
@@ -142,7 +151,7 @@ class LidarConfig:
     """What a lost frame gives: "hold" keeps the previous cloud (what a driver's subscriber sees
     when a scan is missing), "empty" publishes an empty cloud."""
     seed: int = 0
-    """Seed of the noise and dropout generator (each new Context starts from it)."""
+    """Seed of the noise and dropout: frame k draws from numpy's default_rng((seed, k))."""
     coverage: DescriptorConfig = field(default_factory=DescriptorConfig)
     """Box in R whose beams are emulated (its x/y/z bounds; the cell sizes are unused)."""
     pixel_pitch_deg: float = 0.5
@@ -468,8 +477,8 @@ class Lidar(LeafSystem):
                                     [cov.x_min, cov.y_min, cov.z_min],
                                     [cov.x_max, cov.y_max, cov.z_max],
                                     config.min_range, config.max_range)
+        # Indices (elevation-major, into the B x C beam grid) of the emulated beams.
         self.beam_indices = np.flatnonzero(through)
-        """Indices (elevation-major, into the B x C beam grid) of the emulated beams."""
         self.cameras, owner = fit_cameras(dirs_L[through], config.pixel_pitch_deg,
                                           config.max_sector_deg)
         self.lookup = build_lookup(dirs_L[through], self.cameras, owner, self.X_RL)
@@ -487,8 +496,7 @@ class Lidar(LeafSystem):
         self.query_object_input = self.DeclareAbstractInputPort(
             "query_object", Value(QueryObject()))
         self._cloud_state = self.DeclareAbstractState(Value(PointCloud(0)))
-        self._rng_state = self.DeclareAbstractState(
-            Value[object](np.random.default_rng(config.seed)))
+        self._frame_state = self.DeclareDiscreteState(1)  # frames taken so far
         self.point_cloud_output = self.DeclareStateOutputPort("point_cloud", self._cloud_state)
         self.DeclarePeriodicUnrestrictedUpdateEvent(config.period, config.offset, self._scan)
 
@@ -506,7 +514,7 @@ class Lidar(LeafSystem):
              ) -> np.ndarray:
         """(N, 3) returns in R (m) of one frame; noise drawn from `rng` (none if None)."""
         depths = self.render_depths(query_object)
-        flat = np.concatenate([d.ravel() for d in depths]) if len(depths) > 1 else depths[0].ravel()
+        flat = np.concatenate([d.ravel() for d in depths])
         ranges, dirs = sample_ranges(flat, self.lookup, self._config.interpolation)
         noise = None
         if rng is not None and self._config.range_noise > 0:
@@ -514,10 +522,18 @@ class Lidar(LeafSystem):
         return lidar_points(ranges, dirs, self.lookup.origin, self._config.min_range,
                             self._config.max_range, noise, self._self_filter_boxes)
 
+    def frame_generator(self, frame: int) -> np.random.Generator:
+        """The noise and dropout generator of frame `frame` (a function of `seed` and `frame`
+        only, so runs are reproducible and no generator object is copied with the state)."""
+        return np.random.default_rng((self._config.seed, frame))
+
     def _scan(self, context, state):
-        rng = state.get_mutable_abstract_state(self._rng_state).get_mutable_value()
-        if self._config.dropout_probability > 0 and rng.random() < self._config.dropout_probability:
-            if self._config.dropout_mode == "empty":
+        frame = int(context.get_discrete_state(self._frame_state).GetAtIndex(0))
+        state.get_mutable_discrete_state(self._frame_state).SetAtIndex(0, frame + 1)
+        rng = self.frame_generator(frame)
+        cfg = self._config
+        if cfg.dropout_probability > 0 and rng.random() < cfg.dropout_probability:
+            if cfg.dropout_mode == "empty":
                 state.get_mutable_abstract_state(self._cloud_state).set_value(PointCloud(0))
             return
         points = self.scan(self.query_object_input.Eval(context), rng)

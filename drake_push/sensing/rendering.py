@@ -3,10 +3,11 @@ rendered floor, render labels, and the robot's own volume for self-filtering.
 
 The plant's parser already gives every visual geometry the perception role with the render label
 RenderLabel(body index) (MultibodyPlant.RegisterVisualGeometry); `add_renderer` checks that the
-pushed object and the robot are visible to the camera, and adds what the plant lacks: the floor
+pushed object and the robot have such geometry, and adds what the plant lacks: the floor
 is a collision-only half space in `drake_push.sim.world`, so a perception-only floor is added
 here (label = the world body's index, 0). RenderEngineVtk uses EGL on Linux, so no display is
-needed.
+needed. `scene_primitives` and `raycast` ray-cast the same scene in closed form (boxes,
+cylinders, the floor): the reference the rendered sensors are tested against.
 
 Frames: base frame R (`base_link`), floor at z = -TOP_PLATE_HEIGHT in R, z = 0 in the world.
 """
@@ -47,8 +48,8 @@ def add_renderer(world: World, name: str = RENDERER_NAME, add_floor: bool = True
     """Adds a headless RenderEngineVtk called `name` to the world's SceneGraph (once) and a
     perception-only floor; returns `name`. Call after `add_world`, before building the Diagram.
 
-    Raises ValueError if the pushed object has no perception geometry, because then no camera
-    could see it.
+    Raises ValueError if the pushed object or the robot has no perception geometry (no visual
+    geometry in its model), because then the cameras could not see it.
     """
     scene_graph = world.scene_graph
     if not scene_graph.HasRenderer(name):
@@ -58,6 +59,8 @@ def add_renderer(world: World, name: str = RENDERER_NAME, add_floor: bool = True
     if not object_labels(world):
         raise ValueError(f"object model {world.object_path} has no visual geometry with the "
                          "perception role; the cameras cannot see it")
+    if next(_perception_geometries(world, world.base), None) is None:
+        raise ValueError("the robot model has no visual geometry with the perception role")
     return name
 
 

@@ -1,14 +1,17 @@
 """The Intel RealSense D435i RGB-D camera, rendered by RenderEngineVtk at 10 Hz.
 
-Colour, depth and label images share one pinhole model (depth aligned to colour, as the
-RealSense SDK's `align` gives), at one of the D435i's 16:9 modes that both streams offer.
-Intrinsics come from the published field of view, 87° x 58°: f_x = (W/2) / tan(87°/2),
+Colour, depth and label images share one pinhole model, the depth imager's, as the RealSense
+SDK gives when colour is aligned to depth (`rs2::align` to the depth stream); the real colour
+imager is narrower (69° x 42°), so a real aligned colour image has blank margins that the
+simulation renders instead. Modes: the 16:9 resolutions both streams offer. Intrinsics come
+from the published depth field of view, 87° x 58°: f_x = (W/2) / tan(87°/2),
 f_y = (H/2) / tan(58°/2) (223.4 and 216.5 px at 424 x 240; the 3 % difference is within the
-datasheet's ±3° FOV tolerance).
+datasheet's ±3° tolerance).
 
-Default mode 424 x 240: on this project's CPU-only (llvmpipe) EGL renderer a colour render costs
-~4 ms at 424 x 240 against ~12 ms at 848 x 480, and at 424 x 240 a pushed object still covers
-thousands of pixels, with edges every ~4 mm at 1 m.
+Default mode 424 x 240, the smallest mode both streams offer: on the CPU-only (Mesa llvmpipe)
+EGL renderer that headless machines have, RenderEngineVtk's colour pass costs ~50 ns per pixel
+even for an empty scene (~5 ms at 424 x 240, ~4x that at 848 x 480), and at 424 x 240 a pushed
+object still covers >20000 pixels, one pixel being ~4.5 mm at 1 m.
 
 Depth noise: the stereo RMS error model σ(z) = z² · s / (f_x · b) with subpixel accuracy
 s = 0.08 px and baseline b = 0.05 m (Intel's depth-quality note), Gaussian per pixel and frame;
@@ -103,7 +106,7 @@ class RgbdCameraConfig:
     render_label: bool = True
     """Also render the label image (ground-truth segmentation; costs one more render)."""
     seed: int = 0
-    """Seed of the depth noise (each new Context starts from it)."""
+    """Seed of the depth noise: frame k draws from numpy's default_rng((seed, k))."""
 
     def validate(self) -> "RgbdCameraConfig":
         for name in ("period", "offset", "hfov_deg", "vfov_deg", "max_depth",
@@ -159,14 +162,15 @@ def noisy_depth(depth: np.ndarray, focal_px: float, rng: np.random.Generator | N
     """(H, W) float32 depth (m) with the stereo noise added to the valid pixels, 0 where the
     noisy depth is below `min_depth` and inf beyond `max_depth` or where there was no depth."""
     depth = np.asarray(depth, dtype=np.float32)
-    valid = (depth > 0) & (depth < np.inf)
-    out = np.where(valid, depth, np.float32(np.inf))
+    with np.errstate(invalid="ignore"):
+        valid = (depth > 0) & (depth < np.inf)
+    z = np.where(valid, depth, np.float32(0.0))
     if scale > 0 and rng is not None:
-        z = depth[valid]
-        sigma = (scale * subpixel_rms / (focal_px * baseline)) * z * z
-        out[valid] = z + sigma * rng.standard_normal(z.shape, dtype=np.float32)
-    out[valid & (out < min_depth)] = 0.0
-    out[out > max_depth] = np.inf
+        k = np.float32(scale * subpixel_rms / (focal_px * baseline))
+        z += (k * z * z) * rng.standard_normal(z.shape, dtype=np.float32)
+    out = np.where(valid, z, np.float32(np.inf))
+    out[valid & (z < min_depth)] = 0.0
+    out[z > max_depth] = np.inf
     return out
 
 
@@ -205,8 +209,7 @@ class RgbdCamera(LeafSystem):
             "query_object", Value(QueryObject()))
         self._color_state = self.DeclareAbstractState(Value(ImageRgba8U(w, h)))
         self._depth_state = self.DeclareAbstractState(Value(ImageDepth32F(w, h)))
-        self._rng_state = self.DeclareAbstractState(
-            Value[object](np.random.default_rng(config.seed)))
+        self._frame_state = self.DeclareDiscreteState(1)  # frames taken so far
         self.color_image_output = self.DeclareStateOutputPort("color_image", self._color_state)
         self.depth_image_output = self.DeclareStateOutputPort("depth_image", self._depth_state)
         self.label_image_output = None
@@ -242,9 +245,15 @@ class RgbdCamera(LeafSystem):
         return (np.array(color.data), np.array(depth.data)[..., 0],
                 None if label is None else np.array(label.data)[..., 0])
 
+    def frame_generator(self, frame: int) -> np.random.Generator:
+        """The depth-noise generator of frame `frame`: default_rng((seed, frame))."""
+        return np.random.default_rng((self._config.seed, frame))
+
     def _capture(self, context, state):
-        rng = state.get_mutable_abstract_state(self._rng_state).get_mutable_value()
-        color, depth, label = self.render_images(self.query_object_input.Eval(context), rng)
+        frame = int(context.get_discrete_state(self._frame_state).GetAtIndex(0))
+        state.get_mutable_discrete_state(self._frame_state).SetAtIndex(0, frame + 1)
+        color, depth, label = self.render_images(self.query_object_input.Eval(context),
+                                                 self.frame_generator(frame))
         state.get_mutable_abstract_state(self._color_state).set_value(color)
         state.get_mutable_abstract_state(self._depth_state).set_value(depth)
         if label is not None:

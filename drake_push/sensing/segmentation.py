@@ -15,6 +15,7 @@ Images are numpy arrays: colour (H, W, 3|4) uint8, depth (H, W) in m (0 / inf / 
 label (H, W) int. Masks are (H, W) bool.
 """
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, fields
@@ -220,6 +221,14 @@ class DepthSegmenter(Segmenter):
     def tracking(self) -> bool:
         """True once the object has been found in a frame since the last reset."""
         return self._previous is not None
+
+    def __deepcopy__(self, memo):
+        # Copies (e.g. Drake cloning a Context's state every frame) share the per-camera
+        # geometry, which reset() replaces but nothing mutates; only the track is copied.
+        clone = copy.copy(self)
+        clone._previous = None if self._previous is None else self._previous.copy()
+        clone._centroid = None if self._centroid is None else self._centroid.copy()
+        return clone
 
     def _kept_pixels(self, depth: np.ndarray) -> np.ndarray:
         cfg = self.config
