@@ -71,3 +71,26 @@ def test_trial_that_cannot_reach_contact_times_out():
     assert summary.end_reason == "timeout" and not summary.success
     assert math.isnan(summary.min_distance)
     assert summary.sim_time == pytest.approx(5.0)
+
+
+def test_recording_trial_pairs_descriptors_with_the_contact():
+    """The data-collection set-up: the skin drives while both sensors record. Pushing the 0.40 m
+    box straight ahead, both descriptors read the box face at the bumper in the columns it
+    covers (2..9) and an empty column (0.31 m) at the bumper's ends."""
+    config = configure(load_system_config("tactile_record"), "box", "mu1")
+    config.trial.max_time = 3.0
+    config.record_clouds = True
+    series = run_trial(config, [3.0, 0.0]).series
+    n = len(series["time"])
+    in_contact = series["contact"][:, 0] > 0
+    assert in_contact[-5:].all()
+    for key in ("lidar_descriptor", "rgbd_descriptor"):
+        descriptor = series[key]
+        assert descriptor.shape == (n, 12)
+        np.testing.assert_allclose(descriptor[0], 0.31)  # nothing sensed before the first frame
+        last = descriptor[-1]
+        assert np.all(last[2:10] < 0.03), (key, last)
+        assert np.all(last[[0, 11]] > 0.30), (key, last)
+    counts = series["lidar_cloud_counts"]
+    assert counts.shape == (n,) and counts.sum() == len(series["lidar_cloud_points"])
+    assert counts[-1] > 1000
