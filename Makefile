@@ -16,7 +16,7 @@ system-deps:
 	fi
 
 setup: system-deps
-	$(PIP) install -q -c constraints.txt -e ".[test]"
+	$(PIP) install -q -c constraints.txt -e ".[test,ray]"
 
 demo: setup
 	drake-push demo
@@ -30,3 +30,5 @@ test-full: setup
 bench: setup
 	$(PYTHON) benchmarks/bench_closed_loop.py
 	$(PYTHON) benchmarks/bench_descriptor.py
+	$(PYTHON) benchmarks/bench_sensors.py
+	$(PYTHON) benchmarks/bench_campaign.py

@@ -122,6 +122,10 @@ def make_parser() -> argparse.ArgumentParser:
 
     systems = commands.add_parser("systems", help="list the shipped systems")
     systems.set_defaults(func=_cmd_systems)
+
+    from drake_push.experiments.campaign_cli import add_campaign_commands
+
+    add_campaign_commands(commands)
     return parser
 
 
