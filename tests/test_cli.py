@@ -52,3 +52,14 @@ def test_unknown_yaml_key_from_the_cli(tmp_path):
                               str(system)], capture_output=True, text=True, timeout=120)
     assert process.returncode == 2 and "taxel_sise" in process.stderr
     assert "Traceback" not in process.stderr
+
+
+def test_demo_writes_replay_plot_and_summary(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--max-time", "4"]) == 0
+    printed = capsys.readouterr().out
+    assert "tactile | box" in printed and "wrote" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sim_time"] == pytest.approx(4.0)
+    assert (out / "trial.png").read_bytes()[:4] == b"\x89PNG"
+    assert "meshcat" in (out / "replay.html").read_text().lower()
