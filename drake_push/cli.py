@@ -124,8 +124,10 @@ def make_parser() -> argparse.ArgumentParser:
     systems.set_defaults(func=_cmd_systems)
 
     from drake_push.experiments.campaign_cli import add_campaign_commands
+    from drake_push.perception.train_cli import add_train_command
 
     add_campaign_commands(commands)
+    add_train_command(commands)
     return parser
 
 

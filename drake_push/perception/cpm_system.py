@@ -1,0 +1,172 @@
+"""The Contact Perception Module as a Drake System: descriptors in, a `contact` estimate out.
+
+    cpm = builder.AddSystem(ContactPerceptionModule.from_directory("models/lidar",
+                                                                   sensors_config.descriptor))
+    builder.Connect(sensors.lidar_descriptor, cpm.descriptor_input)
+    builder.Connect(cpm.contact_output, rps.contact_input)   # instead of the TactileSkin's
+
+The math lives in plain functions beside the System: `push_descriptor` (the window update),
+`warmup_window` (what the networks see before the window is full) and `cpm_step` (scale, both
+networks, argmax, unscale: `drake_push.perception.models.predict_windows`).
+
+Timing: one periodic discrete update (`period`, `offset`) samples the `descriptor` input,
+pushes it into the window and runs both networks (torch eager, no_grad, ≈ 0.3 ms). Drake
+evaluates simultaneous discrete updates from the state *before* the event, so give the CPM an
+offset after the instant the descriptor System publishes its new descriptor and before the
+controller's update (e.g. descriptor ready at 0.09 s + k·0.1 s, controller at k·0.1 s: offset
+0.095 s), or it reads the previous descriptor / the controller reads the previous estimate.
+"""
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from drake_push.perception.checkpoint import load_cpm
+from drake_push.perception.models import (
+    CpmModel,
+    DescriptorMismatchError,
+    descriptor_mismatch,
+    predict_windows,
+)
+from drake_push.sensing.tactile import ContactType
+
+WARMUPS = ("none", "pad")
+
+
+def push_descriptor(window: np.ndarray, count: int, descriptor) -> tuple[np.ndarray, int]:
+    """(T, S) window (oldest row first) and the number of descriptors seen so far (capped at T)
+    -> the window with `descriptor` (S,) appended as its newest row (the oldest dropped), and the
+    new count."""
+    window = np.asarray(window, dtype=np.float64)
+    descriptor = np.asarray(descriptor, dtype=np.float64)
+    if descriptor.shape != window.shape[1:]:
+        raise ValueError(f"descriptor must have shape {window.shape[1:]}, got {descriptor.shape}")
+    out = np.empty_like(window)
+    out[:-1] = window[1:]
+    out[-1] = descriptor
+    return out, min(int(count) + 1, len(window))
+
+
+def warmup_window(window: np.ndarray, count: int) -> np.ndarray:
+    """The window with its `T - count` not-yet-filled oldest rows replaced by the oldest real
+    descriptor (row T - count): a scene that stood still before sensing started."""
+    window = np.array(window, dtype=np.float64)
+    T = len(window)
+    if not 1 <= count <= T:
+        raise ValueError(f"count must be in [1, {T}], got {count}")
+    window[:T - count] = window[T - count]
+    return window
+
+
+def no_contact_estimate() -> tuple[np.ndarray, np.ndarray]:
+    """contact [NONE, 0 m] and probabilities [1, 0, 0]: the output before the window is full."""
+    return np.array([float(ContactType.NONE), 0.0]), np.array([1.0, 0.0, 0.0])
+
+
+def cpm_step(model: CpmModel, window: np.ndarray, count: int,
+             warmup: str = "none") -> tuple[np.ndarray, np.ndarray]:
+    """contact [type, l] (type as a float, l in m, 0 for none) and the CTE's softmax
+    probabilities (3,) for a (T, S) window holding `count` real descriptors (newest last).
+
+    Before the window is full: warmup 'none' gives `no_contact_estimate()`; 'pad' runs the
+    networks on `warmup_window` (needs count >= 1).
+    """
+    T = model.descriptor.window
+    if count >= T:
+        contact, probabilities, _ = predict_windows(model, window)
+        return contact, probabilities
+    if warmup == "pad" and count >= 1:
+        contact, probabilities, _ = predict_windows(model, warmup_window(window, count))
+        return contact, probabilities
+    return no_contact_estimate()
+
+
+class ContactPerceptionModule(LeafSystem):
+    """The CPM: a window of the last `window` (20) descriptors -> contact [type, l].
+
+    .. pydrake_system::
+
+        name: ContactPerceptionModule
+        input_ports:
+        - descriptor
+        output_ports:
+        - contact
+        - contact_probabilities
+
+    Input port:
+        descriptor: the S (12) proximity-vector norms (m) of the newest sensor frame.
+    Output ports (discrete state, change only at the periodic update):
+        contact: [type, l], the TactileSkin's convention: type 0 none / 1 point / 2 line from the
+            argmax of the CTE; l the lateral contact position on the bumper in the base frame
+            (m) from the CLE, exactly 0 when type is none.
+        contact_probabilities: softmax of the CTE's logits over (none, point, line).
+    State: the window (T x S, oldest row first, flattened) and the number of descriptors seen.
+
+    Before `window` descriptors have been seen (the first 2 s at 10 Hz), `warmup='none'`
+    (default) outputs contact [0, 0] and probabilities [1, 0, 0]: no contact claimed from a
+    partial history. The networks never saw a shorter or padded window in training, so any
+    output from one is an extrapolation; "none" is what the controller handles safely — it
+    approaches at its creep speed, exactly what it does before any first contact. `warmup='pad'`
+    instead runs the networks from the first descriptor on, the missing history filled with
+    the oldest descriptor (a still scene); use it when the robot may start already in contact.
+    """
+
+    def __init__(self, model: CpmModel, descriptor_config=None, descriptor_kind: str | None = None,
+                 period: float = 0.1, offset: float = 0.0, warmup: str = "none"):
+        """`model` (see `load_cpm`); `descriptor_config` / `descriptor_kind`: the system's
+        descriptor, refused (DescriptorMismatchError naming the field) when it differs from the
+        model's (None: not checked); `period`, `offset` (s) of the update; `warmup` 'none' or
+        'pad' (see the class docstring)."""
+        LeafSystem.__init__(self)
+        for name, value, low in (("period", period, 0.0), ("offset", offset, 0.0)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < low or (name == "period" and value == 0):
+                raise ValueError(f"ContactPerceptionModule.{name} must be a "
+                                 f"{'positive' if name == 'period' else 'non-negative'} number "
+                                 f"of seconds, got {value!r}")
+        if warmup not in WARMUPS:
+            raise ValueError(f"ContactPerceptionModule.warmup must be one of {WARMUPS}, got "
+                             f"{warmup!r}")
+        problem = descriptor_mismatch(model.descriptor, descriptor_config, descriptor_kind)
+        if problem is not None:
+            raise DescriptorMismatchError(f"the CPM model does not fit this system: {problem}")
+        self.model = model
+        self.period = float(period)
+        self.offset = float(offset)
+        self.warmup = warmup
+        S, T = model.descriptor.S, model.descriptor.window
+        self.S, self.window = S, T
+
+        self.descriptor_input = self.DeclareVectorInputPort("descriptor", S)
+        self._window_state = self.DeclareDiscreteState(np.zeros(T * S))
+        self._count_state = self.DeclareDiscreteState(np.zeros(1))
+        contact, probabilities = no_contact_estimate()
+        self._contact_state = self.DeclareDiscreteState(contact)
+        self._probabilities_state = self.DeclareDiscreteState(probabilities)
+        self.contact_output = self.DeclareStateOutputPort("contact", self._contact_state)
+        self.contact_probabilities_output = self.DeclareStateOutputPort(
+            "contact_probabilities", self._probabilities_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+
+    @classmethod
+    def from_directory(cls, model_dir, descriptor_config=None, descriptor_kind: str | None = None,
+                       **kwargs) -> "ContactPerceptionModule":
+        """Loads the model of `model_dir` (refusing a descriptor mismatch) and wraps it."""
+        model = load_cpm(model_dir, descriptor_config, descriptor_kind)
+        return cls(model, descriptor_config, descriptor_kind, **kwargs)
+
+    def get_window(self, context) -> tuple[np.ndarray, int]:
+        """(T, S) window (oldest row first) and descriptor count held in this System's context."""
+        window = context.get_discrete_state(self._window_state).get_value()
+        count = int(context.get_discrete_state(self._count_state).get_value()[0])
+        return window.reshape(self.window, self.S).copy(), count
+
+    def _update(self, context, discrete_state):
+        window, count = self.get_window(context)
+        window, count = push_descriptor(window, count, self.descriptor_input.Eval(context))
+        contact, probabilities = cpm_step(self.model, window, count, self.warmup)
+        discrete_state.get_mutable_vector(self._window_state).SetFromVector(window.ravel())
+        discrete_state.get_mutable_vector(self._count_state).SetFromVector([float(count)])
+        discrete_state.get_mutable_vector(self._contact_state).SetFromVector(contact)
+        discrete_state.get_mutable_vector(self._probabilities_state).SetFromVector(probabilities)

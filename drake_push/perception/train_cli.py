@@ -1,0 +1,126 @@
+"""`drake-push train`: fit the Contact Perception Module on a contact dataset.
+
+    drake-push train --data data/contact.npz --out models/lidar [--descriptor lidar]
+                     [--epochs 200] [--seed 0] [--batch-size 256] [--lr 1e-3] [--threads 1]
+                     [--system SYSTEM] [--no-progress]
+
+writes MODEL_DIR/cle.pt, cte.pt, model.json and training_curves.png and prints the validation
+metrics. `drake_push.cli` adds the command with `add_train_command(subparsers)`.
+"""
+
+import argparse
+import math
+from pathlib import Path
+
+# TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
+# (≈ 1 s); tests/test_training.py checks that they agree.
+DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 1,
+            "cle_windows": "contact"}
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def add_train_command(subparsers) -> argparse.ArgumentParser:
+    """Adds the `train` command to an argparse subparsers object; returns its parser. The
+    command's function is in `args.func` (returns the exit code). Imports no torch."""
+    defaults = argparse.Namespace(**DEFAULTS)
+    train = subparsers.add_parser(
+        "train", help="train the Contact Perception Module (CLE + CTE LSTMs) on a dataset",
+        description="Train the CPM on the windows of a contact dataset (built with "
+                    "drake_push.perception.dataset.build_dataset) and write the model folder.")
+    train.add_argument("--data", type=Path, required=True, metavar="FILE_OR_DIR",
+                       help="dataset .npz file, or a folder holding exactly one")
+    train.add_argument("--out", type=Path, required=True, metavar="MODEL_DIR",
+                       help="folder for cle.pt, cte.pt, model.json and training_curves.png")
+    train.add_argument("--descriptor", default="lidar",
+                       help="which descriptor's windows to train on: lidar or rgbd "
+                            "(default: lidar)")
+    train.add_argument("--epochs", type=_positive_int, default=defaults.epochs,
+                       help=f"epochs (default: {defaults.epochs})")
+    train.add_argument("--seed", type=_non_negative_int, default=defaults.seed,
+                       help=f"seed of the initialisation and shuffling (default: {defaults.seed})")
+    train.add_argument("--batch-size", type=_positive_int, default=defaults.batch_size,
+                       help=f"windows per mini-batch (default: {defaults.batch_size})")
+    train.add_argument("--lr", type=_positive_float, default=defaults.lr,
+                       help=f"Adam learning rate (default: {defaults.lr:g})")
+    train.add_argument("--threads", type=_non_negative_int, default=defaults.num_threads,
+                       help="torch threads; 1 is reproducible across machines, 0 leaves "
+                            f"torch's default (default: {defaults.num_threads})")
+    train.add_argument("--cle-windows", choices=("contact", "all"),
+                       default=defaults.cle_windows,
+                       help="fit the CLE on the windows with contact only, or on all "
+                            f"(default: {defaults.cle_windows})")
+    train.add_argument("--system", default=None,
+                       help="system name or YAML whose sensors.descriptor the dataset was "
+                            "recorded with (default: the default DescriptorConfig)")
+    train.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    train.set_defaults(func=cmd_train)
+    return train
+
+
+def cmd_train(args) -> int:
+    """Runs `drake-push train`; ValueErrors propagate (the CLI prints them)."""
+    from drake_push.perception.training import TrainingConfig, train_from_dataset
+
+    if args.descriptor.removesuffix("_descriptor") not in ("lidar", "rgbd"):
+        raise ValueError(f"--descriptor must be lidar or rgbd, got {args.descriptor!r}")
+    descriptor_config = None
+    if args.system is not None:
+        from drake_push.experiments.system import load_system_config
+
+        descriptor_config = load_system_config(args.system).sensors.descriptor
+    config = TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
+                            lr=args.lr, num_threads=args.threads, cle_windows=args.cle_windows,
+                            progress=not args.no_progress)
+    result = train_from_dataset(args.data, args.out, args.descriptor, config, descriptor_config)
+    m = result.metrics
+    print(f"trained in {result.wall_time:.1f} s on {m['windows']} validation windows: "
+          f"CLE RMSE {m['cle_rmse_m'] * 100:.2f} cm (epoch {m['cle_best_epoch'] + 1}), "
+          f"CTE accuracy {m['cte_accuracy'] * 100:.2f} % (epoch {m['cte_best_epoch'] + 1}), "
+          f"contact presence accuracy {m['presence_accuracy'] * 100:.2f} %")
+    print(f"wrote {args.out / 'model.json'}, {args.out / 'cle.pt'}, {args.out / 'cte.pt'}, "
+          f"{args.out / 'training_curves.png'}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Stand-alone entry point (python -m drake_push.perception.train_cli train ...)."""
+    parser = argparse.ArgumentParser(prog="drake-push")
+    add_train_command(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as error:
+        parser.exit(2, f"drake-push: error: {error}\n")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

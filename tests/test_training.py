@@ -1,0 +1,208 @@
+"""CPM training on small synthetic, learnable windows: convergence, determinism, selection of
+the best epoch, metrics, the training curves and the `train` command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_push.experiments.campaign import TrialSpec, error_result
+from drake_push.experiments.store import TrialStore
+from drake_push.experiments.trial import TrialResult
+from drake_push.perception.dataset import build_dataset
+from drake_push.perception.models import scale_windows
+from drake_push.perception.train_cli import DEFAULTS, add_train_command, main
+from drake_push.perception.training import (
+    TrainingConfig,
+    contact_metrics,
+    train_cpm,
+    train_from_dataset,
+)
+from drake_push.sensing.descriptor import DescriptorConfig
+
+import torch  # noqa: E402  (conftest imports pydrake first)
+
+
+def synthetic_windows(n: int, seed: int, S: int = 12, T: int = 20):
+    """Windows whose contact is readable from the descriptor: no contact = every column empty
+    (≈ 0.31 m); a point = one near column, a line = 3–5 adjacent near columns; l = the mean y
+    of the near columns' centres (a linear function of where the values are smallest)."""
+    rng = np.random.default_rng(seed)
+    cfg = DescriptorConfig()
+    centres = cfg.column_centers_y()
+    kind = rng.integers(0, 3, n)
+    X = cfg.empty_descriptor()[0] + rng.normal(0.0, 0.002, (n, T, S))
+    l = np.zeros(n)
+    for i in np.flatnonzero(kind):
+        width = 1 if kind[i] == 1 else int(rng.integers(3, 6))
+        start = int(rng.integers(0, S - width + 1))
+        X[i, :, start:start + width] = rng.uniform(0.0, 0.02) + rng.normal(0, 0.002, (T, width))
+        l[i] = centres[start:start + width].mean()
+    return X.astype(np.float32), l.astype(np.float32), kind
+
+
+@pytest.fixture(scope="module")
+def data():
+    return synthetic_windows(400, seed=0) + synthetic_windows(200, seed=1)
+
+
+def _config(**kwargs):
+    return TrainingConfig(**{"epochs": 20, "batch_size": 16, "progress": False, **kwargs})
+
+
+def test_training_converges_on_a_learnable_dataset(data):
+    result = train_cpm(*data, _config())
+    m = result.metrics
+    spread = float(np.std(data[4][data[5] > 0]))  # RMSE of always predicting the mean l
+    assert spread > 0.1
+    assert m["cle_rmse_m"] < 0.03, m
+    assert m["cte_accuracy"] > 0.95 and m["presence_accuracy"] > 0.95, m
+    assert m["windows"] == 200 and m["contact_windows"] == int(np.sum(data[5] > 0))
+    assert np.sum(m["confusion"]) == 200
+    assert result.model.metadata["training"]["torch_version"] == torch.__version__
+    assert result.model.metadata["data"]["counts"]["train"]["windows"] == 400
+
+
+def test_training_is_bit_for_bit_deterministic_and_restores_torch(data):
+    threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    runs = [train_cpm(*data, _config(epochs=3, seed=seed)) for seed in (7, 7, 8)]
+    assert torch.get_num_threads() == threads
+    assert torch.are_deterministic_algorithms_enabled() == deterministic
+    a, b, c = (r.model for r in runs)
+    for net in ("cle", "cte"):
+        sa, sb, sc = (getattr(m, net).state_dict() for m in (a, b, c))
+        assert all(torch.equal(sa[k], sb[k]) for k in sa)
+        assert not all(torch.equal(sa[k], sc[k]) for k in sa)
+    assert runs[0].cle_history.val_loss == runs[1].cle_history.val_loss
+    assert runs[0].cte_history.train_loss == runs[1].cte_history.train_loss
+    assert runs[0].metrics == runs[1].metrics
+
+
+def test_the_kept_weights_are_those_of_the_lowest_validation_loss(data):
+    result = train_cpm(*data, _config(epochs=6, batch_size=64, lr=3e-2))
+    model = result.model
+    x_val = torch.from_numpy(scale_windows(data[3], model.input_scaler))
+    with torch.no_grad():
+        ce = float(torch.nn.functional.cross_entropy(model.cte(x_val),
+                                                     torch.from_numpy(data[5])))
+        touching = data[5] > 0
+        l_scaled = model.l_scaler.transform(data[4][touching])
+        mse = float(torch.mean((model.cle(x_val[torch.from_numpy(touching)])[:, 0]
+                                - torch.from_numpy(l_scaled).float()) ** 2))
+    for history, loss in ((result.cte_history, ce), (result.cle_history, mse)):
+        assert len(history.val_loss) == 6
+        assert history.best_epoch == int(np.argmin(history.val_loss))
+        assert loss == pytest.approx(min(history.val_loss), rel=1e-4)
+    # with lr 3e-2 the CTE's validation loss is not monotone: the kept epoch is not the last
+    assert result.cte_history.best_epoch < 5
+    assert min(result.cte_history.val_loss) < result.cte_history.val_loss[-1]
+    assert result.metrics["cle_best_epoch"] == result.cle_history.best_epoch
+
+
+def test_contact_metrics_by_hand():
+    contact = np.array([[0, 0.0], [1, 0.1], [2, -0.1], [1, 0.2]])
+    l_raw = np.array([0.05, 0.1, -0.1, 0.2])
+    m = contact_metrics(contact, l_raw, l_true=[0.0, 0.1, -0.2, 0.0], type_true=[0, 1, 2, 0])
+    assert m["cte_accuracy"] == 0.75 and m["presence_accuracy"] == 0.75
+    assert m["cle_rmse_m"] == pytest.approx(np.sqrt(0.01 / 2))  # windows with true contact
+    assert m["contact_l_rmse_m"] == pytest.approx(np.sqrt((0.01 + 0.04) / 4))
+    assert m["confusion"] == [[1, 1, 0], [0, 1, 0], [0, 0, 1]]
+
+
+def test_bad_inputs_are_named(data):
+    X, l, kind, Xv, lv, kv = data
+    with pytest.raises(ValueError, match="validation split: no windows"):
+        train_cpm(X, l, kind, Xv[:0], lv[:0], kv[:0], _config(epochs=1))
+    with pytest.raises(ValueError,
+                       match=r"training split: contact types must be 0, 1 or 2 .* \[5\]"):
+        train_cpm(X, l, np.where(kind == 2, 5, kind), Xv, lv, kv, _config(epochs=1))
+    with pytest.raises(ValueError, match="validation split: windows have 11 descriptor columns"):
+        train_cpm(X, l, kind, Xv[..., :11], lv, kv, _config(epochs=1))
+    with pytest.raises(ValueError, match="training split has no windows with contact"):
+        train_cpm(X, l, np.zeros_like(kind), Xv, lv, kv, _config(epochs=1))
+    with pytest.raises(ValueError, match="TrainingConfig.epochs must be a positive integer"):
+        train_cpm(X, l, kind, Xv, lv, kv, _config(epochs=0))
+    with pytest.raises(ValueError, match="cle_windows must be one of"):
+        train_cpm(X, l, kind, Xv, lv, kv, _config(cle_windows="some"))
+
+
+def _series(windows, labels, kinds):
+    """A trial series that replays each window's last descriptor row, with its contact."""
+    return {"time": 0.1 * np.arange(len(windows)), "contact": np.column_stack([kinds, labels]),
+            "lidar_descriptor": windows[:, -1].astype(float),
+            "rgbd_descriptor": windows[:, -1].astype(float)}
+
+
+def _dataset(folder):
+    for split, seed in (("train", 2), ("val", 3)):
+        store = TrialStore(folder / split)
+        X, l, kind = synthetic_windows(60, seed)
+        spec = TrialSpec("tactile_record", "box", "mu1", (1.0, float(seed)))
+        result = error_result(spec, "")
+        result.summary.end_reason = "timeout"
+        store.add(spec, TrialResult(summary=result.summary, series=_series(X, l, kind)))
+    out = folder / "data" / "contact.npz"
+    build_dataset([folder / "train"], [folder / "val"], out)
+    return out
+
+
+def test_train_command_writes_the_model_folder(tmp_path, capsys):
+    data_file = _dataset(tmp_path)
+    out = tmp_path / "model"
+    # a folder holding exactly one .npz is accepted for --data
+    code = main(["train", "--data", str(data_file.parent), "--out", str(out), "--epochs", "2",
+                 "--seed", "3", "--batch-size", "8"])
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "CLE RMSE" in captured.out and "CTE accuracy" in captured.out
+    assert "training CLE" in captured.err and "training CTE" in captured.err  # tqdm bars
+    assert sorted(p.name for p in out.iterdir()) == ["cle.pt", "cte.pt", "model.json",
+                                                     "training_curves.png"]
+    assert (out / "training_curves.png").read_bytes()[:4] == b"\x89PNG"
+    sidecar = json.loads((out / "model.json").read_text())
+    assert sidecar["data"]["file"] == str(data_file.resolve())
+    assert len(sidecar["data"]["sha256"]) == 64 and sidecar["data"]["key"] == "lidar_descriptor"
+    assert sidecar["data"]["counts"]["train"]["windows"] == 60 - 19
+    assert sidecar["training"]["epochs"] == 2 and sidecar["training"]["seed"] == 3
+    assert sidecar["training"]["batch_size"] == 8 and sidecar["training"]["lr"] == 1e-3
+    assert len(sidecar["training"]["history"]["cte"]["val_loss"]) == 2
+    assert sidecar["descriptor"]["kind"] == "lidar" and sidecar["descriptor"]["window"] == 20
+    assert set(sidecar["metrics"]) >= {"cle_rmse_m", "cte_accuracy", "presence_accuracy"}
+
+
+def test_train_from_dataset_errors(tmp_path):
+    data_file = _dataset(tmp_path)
+    with pytest.raises(ValueError, match="has no 'sonar_descriptor' windows .* lidar_descriptor"):
+        train_from_dataset(data_file, tmp_path / "m", "sonar", _config(epochs=1))
+    with pytest.raises(ValueError, match="must hold exactly one .npz file, found 0"):
+        train_from_dataset(tmp_path / "train", tmp_path / "m", "lidar", _config(epochs=1))
+    with pytest.raises(ValueError, match="does not exist"):
+        train_from_dataset(tmp_path / "nope.npz", tmp_path / "m", "lidar", _config(epochs=1))
+    with pytest.raises(ValueError, match="S = 12 columns, the descriptor configuration gives "
+                                         "S = 10"):
+        train_from_dataset(data_file, tmp_path / "m", "lidar", _config(epochs=1),
+                           DescriptorConfig(y_min=-0.25, y_max=0.25))
+    assert not (tmp_path / "m").exists()
+
+
+def test_train_command_arguments():
+    import argparse
+    import subprocess
+    import sys
+
+    config = TrainingConfig()
+    assert DEFAULTS == {name: getattr(config, name) for name in DEFAULTS}
+    # building the parser does not import torch (the CLI starts fast for the other commands)
+    code = ("import argparse, sys; from drake_push.perception.train_cli import add_train_command;"
+            "add_train_command(argparse.ArgumentParser().add_subparsers());"
+            "print('torch' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True).stdout.strip() == "False"
+    parser = argparse.ArgumentParser(prog="drake-push")
+    add_train_command(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", "--data", "d.npz", "--out", "m"])
+    assert (args.descriptor, args.epochs, args.seed, args.batch_size) == ("lidar", 200, 0, 256)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "--data", "d.npz", "--out", "m", "--epochs", "0"])
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "--out", "m"])
