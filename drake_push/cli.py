@@ -1,32 +1,15 @@
 """The `drake-push` command line."""
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
+from drake_push.arguments import finite_float, positive_float
 from drake_push.experiments.system import available_systems, load_system_config
 from drake_push.experiments.trial import configure, run_trial
 from drake_push.io import write_text_atomic
 from drake_push.sim.objects import OBJECTS
 from drake_push.sim.world import FRICTION_SETS
-
-
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = _finite_float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
 
 
 def _add_trial_arguments(parser: argparse.ArgumentParser, defaults: dict) -> None:
@@ -37,10 +20,10 @@ def _add_trial_arguments(parser: argparse.ArgumentParser, defaults: dict) -> Non
     parser.add_argument("--friction", default=defaults.get("friction", "mu1"),
                         help=f"a friction set ({', '.join(FRICTION_SETS)}) or "
                              "'OBJECT_GROUND,OBJECT_ROBOT', e.g. 0.3,0.35")
-    parser.add_argument("--target", nargs=2, type=_finite_float, metavar=("X", "Y"),
+    parser.add_argument("--target", nargs=2, type=finite_float, metavar=("X", "Y"),
                         default=defaults.get("target", [2.0, 2.0]),
                         help="target of the contact point in the world (m)")
-    parser.add_argument("--max-time", type=_positive_float, default=None,
+    parser.add_argument("--max-time", type=positive_float, default=None,
                         help="simulated time limit (s); default: the system's (300 s)")
     parser.add_argument("--html", type=Path, default=None,
                         help="write a self-contained Meshcat replay to this file")

@@ -783,7 +783,7 @@ def summary_markdown(finished, total: int | None = None) -> str:
         column = [_ratio(sum(cells[(o, f, "s")] for o in objects),
                          sum(cells[(o, f, "n")] for o in objects)) for f in frictions]
         s = sum(summary.success for _, summary in members)
-        lines += [f"| total | " + " | ".join(column)
+        lines += ["| total | " + " | ".join(column)
                   + f" | {s}/{len(members)} ({100.0 * s / len(members):.2f} %) |", ""]
     if errors:
         lines += ["## Errors", ""]

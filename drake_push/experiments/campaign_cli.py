@@ -15,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from drake_push.arguments import positive_float, positive_int
 from drake_push.experiments.campaign import (
     EXECUTORS,
     PRESETS,
@@ -28,26 +29,6 @@ from drake_push.experiments.campaign import (
     run_campaign,
     with_overrides,
 )
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
 
 
 def _split(text: str) -> list[str]:
@@ -111,7 +92,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--executor", choices=EXECUTORS, default="process",
                         help="where trials run: a local process pool (default), this process, "
                              "or a Ray cluster")
-    parser.add_argument("--workers", type=_positive_int, default=None,
+    parser.add_argument("--workers", type=positive_int, default=None,
                         help="processes of the pool (default: one per core); with ray, the "
                              "tasks in flight")
     parser.add_argument("--address", default=None,
@@ -119,7 +100,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
                         help="set a SystemConfig field for every trial, e.g. "
                              "trial.max_time=60 (repeatable)")
-    parser.add_argument("--max-time", type=_positive_float, default=None,
+    parser.add_argument("--max-time", type=positive_float, default=None,
                         help="simulated time limit per trial (s); same as "
                              "--override trial.max_time=T")
     parser.add_argument("--retry-errors", action="store_true",

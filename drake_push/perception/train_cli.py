@@ -9,43 +9,14 @@ metrics. `drake_push.cli` adds the command with `add_train_command(subparsers)`.
 """
 
 import argparse
-import math
 from pathlib import Path
+
+from drake_push.arguments import non_negative_int, positive_float, positive_int
 
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
 # (≈ 1 s); tests/test_training.py checks that they agree.
 DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 1,
             "cle_windows": "contact"}
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
 
 
 def add_train_command(subparsers) -> argparse.ArgumentParser:
@@ -63,15 +34,15 @@ def add_train_command(subparsers) -> argparse.ArgumentParser:
     train.add_argument("--descriptor", default="lidar",
                        help="which descriptor's windows to train on: lidar or rgbd "
                             "(default: lidar)")
-    train.add_argument("--epochs", type=_positive_int, default=defaults.epochs,
+    train.add_argument("--epochs", type=positive_int, default=defaults.epochs,
                        help=f"epochs (default: {defaults.epochs})")
-    train.add_argument("--seed", type=_non_negative_int, default=defaults.seed,
+    train.add_argument("--seed", type=non_negative_int, default=defaults.seed,
                        help=f"seed of the initialisation and shuffling (default: {defaults.seed})")
-    train.add_argument("--batch-size", type=_positive_int, default=defaults.batch_size,
+    train.add_argument("--batch-size", type=positive_int, default=defaults.batch_size,
                        help=f"windows per mini-batch (default: {defaults.batch_size})")
-    train.add_argument("--lr", type=_positive_float, default=defaults.lr,
+    train.add_argument("--lr", type=positive_float, default=defaults.lr,
                        help=f"Adam learning rate (default: {defaults.lr:g})")
-    train.add_argument("--threads", type=_non_negative_int, default=defaults.num_threads,
+    train.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
                        help="torch threads; 1 is reproducible across machines, 0 leaves "
                             f"torch's default (default: {defaults.num_threads})")
     train.add_argument("--cle-windows", choices=("contact", "all"),
