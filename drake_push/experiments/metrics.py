@@ -24,3 +24,20 @@ def yaw_from_quaternion(wxyz: np.ndarray) -> np.ndarray:
     """Yaw (rad) of unit quaternions given as rows [w, x, y, z]."""
     w, x, y, z = np.asarray(wxyz, dtype=float).reshape(-1, 4).T
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def estimate_metrics(truth: np.ndarray, estimate: np.ndarray) -> dict:
+    """l_rmse (m, over samples where both see contact), presence_accuracy and type_accuracy of
+    estimated [type, l] rows against the true ones."""
+    truth = np.asarray(truth, dtype=float).reshape(-1, 2)
+    estimate = np.asarray(estimate, dtype=float).reshape(-1, 2)
+    if len(truth) == 0:
+        return {"l_rmse": float("nan"), "presence_accuracy": float("nan"),
+                "type_accuracy": float("nan")}
+    true_type, estimated_type = np.rint(truth[:, 0]), np.rint(estimate[:, 0])
+    both = (true_type > 0) & (estimated_type > 0)
+    l_rmse = float(np.sqrt(np.mean((estimate[both, 1] - truth[both, 1]) ** 2))) \
+        if both.any() else float("nan")
+    return {"l_rmse": l_rmse,
+            "presence_accuracy": float(np.mean((true_type > 0) == (estimated_type > 0))),
+            "type_accuracy": float(np.mean(true_type == estimated_type))}

@@ -23,7 +23,34 @@ from drake_push.sensing.visual import VisualSensors, VisualSensorsConfig, add_vi
 from drake_push.sim.omni_base import OmniBase, OmniBaseConfig
 from drake_push.sim.world import World, WorldConfig, add_world
 
-CONTACT_SOURCES = ("tactile",)
+CONTACT_SOURCES = ("tactile", "lidar", "rgbd")
+"""What feeds the RPS `contact` input: the tactile skin, or the CPM on the LiDAR's or the RGB-D
+camera's descriptor (the skin is then still simulated, as the logged truth)."""
+
+
+@dataclass
+class CpmConfig:
+    """The Contact Perception Module of a substitute system."""
+
+    model_dir: str = ""
+    """Folder of a trained CPM (`drake-push train`); empty selects the model shipped with
+    drake-push."""
+    warmup: str = "none"
+    """Output before 20 descriptors exist: "none" (no contact) or "pad" (see the CPM system)."""
+
+    def validate(self) -> None:
+        if self.warmup not in ("none", "pad"):
+            raise ValueError(f"cpm.warmup must be 'none' or 'pad', got {self.warmup!r}")
+
+    def resolved_model_dir(self) -> Path:
+        """The model folder to load, checked to exist."""
+        path = Path(self.model_dir).expanduser() if self.model_dir else data_dir("models") / "cpm"
+        if not (path / "model.json").is_file():
+            where = f"cpm.model_dir {str(path)!r}" if self.model_dir else \
+                f"the shipped model folder {str(path)!r}"
+            raise ValueError(f"no trained CPM in {where} (expected model.json, cle.pt, cte.pt; "
+                             "train one with `drake-push train`)")
+        return path
 
 
 @dataclass
@@ -66,6 +93,8 @@ class SystemConfig:
     sensors: VisualSensorsConfig = field(default_factory=VisualSensorsConfig)
     """The visual sensors. Their frame offsets are set by the system so that each descriptor is
     ready when the skin samples (see `sensing_offset`)."""
+    cpm: CpmConfig = field(default_factory=CpmConfig)
+    """The CPM, used when `contact_source` is "lidar" or "rgbd"."""
 
     def validate(self) -> None:
         if self.contact_source not in CONTACT_SOURCES:
@@ -79,8 +108,10 @@ class SystemConfig:
         for name in ("record_sensors", "record_clouds"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if self.record_sensors:
+        if self.record_sensors or self.contact_source != "tactile":
             self.sensors.validate()
+        if self.contact_source != "tactile":
+            self.cpm.validate()
 
 
 def _unknown_keys(data, schema, prefix: str = "") -> list[str]:
@@ -166,12 +197,29 @@ class ContactDistanceMonitor(LeafSystem):
 
 def aligned_sensors(config: SystemConfig) -> VisualSensorsConfig:
     """`config.sensors` with frame offsets such that each descriptor becomes ready at the skin's
-    sampling instants, so a recorded sample pairs a descriptor with the contact it shows."""
+    sampling instants, so a recorded sample pairs a descriptor with the contact it shows. A
+    substitute system that does not record carries only the sensor it drives with."""
     sensors = config.sensors
     offset = max(0.0, sensing_offset(config) - sensors.processing_delay)
-    return dataclasses.replace(
+    sensors = dataclasses.replace(
         sensors, lidar=dataclasses.replace(sensors.lidar, offset=offset),
         rgbd=dataclasses.replace(sensors.rgbd, offset=offset))
+    if not config.record_sensors:
+        sensors = dataclasses.replace(sensors, lidar_enabled=config.contact_source == "lidar",
+                                      rgbd_enabled=config.contact_source == "rgbd")
+    return sensors
+
+
+def _make_cpm(config: SystemConfig):
+    """The CPM of `config`, sampling each descriptor half a processing delay after it is ready
+    and before the controller's update."""
+    from drake_push.perception.cpm_system import ContactPerceptionModule
+
+    return ContactPerceptionModule.from_directory(
+        config.cpm.resolved_model_dir(), descriptor_config=config.sensors.descriptor,
+        period=config.rps.control_period,
+        offset=sensing_offset(config) + 0.5 * config.world.plant.time_step,
+        warmup=config.cpm.warmup)
 
 
 @dataclass
@@ -186,7 +234,9 @@ class PushingSystem:
     monitor: ContactDistanceMonitor
     config: SystemConfig
     sensors: VisualSensors | None = None
-    """The recording visual sensors, when `config.record_sensors`."""
+    """The visual sensors, when recorded or driving."""
+    cpm: object = None
+    """The ContactPerceptionModule feeding the RPS, for the "lidar" and "rgbd" sources."""
 
 
 def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
@@ -217,7 +267,17 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     target_source = builder.AddNamedSystem("target", ConstantVectorSource(target))
     builder.Connect(target_source.get_output_port(), controller.target_input)
     builder.Connect(base_pose.get_output_port(), controller.base_pose_input)
-    builder.Connect(skin.contact_output_port, controller.contact_input)
+
+    sensors = cpm = None
+    if config.record_sensors or config.contact_source != "tactile":
+        sensors = add_visual_sensors(builder, world, aligned_sensors(config))
+    if config.contact_source == "tactile":
+        builder.Connect(skin.contact_output_port, controller.contact_input)
+    else:
+        cpm = builder.AddNamedSystem("cpm", _make_cpm(config))
+        builder.Connect(getattr(sensors, f"{config.contact_source}_descriptor"),
+                        cpm.descriptor_input)
+        builder.Connect(cpm.contact_output, controller.contact_input)
 
     omni_base = builder.AddNamedSystem(
         "omni_base", OmniBase(config.omni_base, period=config.rps.control_period,
@@ -232,10 +292,6 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     builder.Connect(base_pose.get_output_port(), monitor.base_pose_input_port)
     builder.Connect(target_source.get_output_port(), monitor.target_input_port)
 
-    sensors = None
-    if config.record_sensors:
-        sensors = add_visual_sensors(builder, world, aligned_sensors(config))
-
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
@@ -244,4 +300,5 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     diagram = builder.Build()
     diagram.set_name(f"drake_push_{config.contact_source}")
     return PushingSystem(diagram=diagram, world=world, skin=skin, controller=controller,
-                         omni_base=omni_base, monitor=monitor, config=config, sensors=sensors)
+                         omni_base=omni_base, monitor=monitor, config=config, sensors=sensors,
+                         cpm=cpm)

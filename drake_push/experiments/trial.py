@@ -18,6 +18,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_push.control.rps import RpsMode
 from drake_push.experiments.metrics import (
+    estimate_metrics,
     mean_abs_l,
     swept_angle_normalised,
     yaw_from_quaternion,
@@ -46,6 +47,13 @@ class TrialSummary:
     wall_time: float
     real_time_factor: float
     error: str = ""
+    l_rmse: float = float("nan")
+    """RMSE (m) of the estimated l against the true l over the samples where both see contact
+    (CPM systems; NaN for the skin)."""
+    presence_accuracy: float = float("nan")
+    """Fraction of samples where the estimate and the truth agree on contact vs no contact."""
+    type_accuracy: float = float("nan")
+    """Fraction of samples where the estimated contact type equals the true one."""
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), allow_nan=True)
@@ -68,7 +76,8 @@ class TrialResult:
     forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after the limits;
     rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN without
     contact) as evaluated at the latest controller update — the very data the controller saw.
-    With `record_sensors`: lidar_descriptor and rgbd_descriptor (N, S) proximity norms (m); with
+    With a CPM driving: estimated_contact (N, 2) its [type, l] and contact_probabilities (N, 3).
+    With visual sensors: lidar_descriptor and/or rgbd_descriptor (N, S) proximity norms (m); with
     `record_clouds` too: lidar_cloud_points (P, 3) base-frame points of all samples stacked and
     lidar_cloud_counts (N,) points per sample.
     """
@@ -116,6 +125,10 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
             ("lidar_descriptor", sensors.lidar_descriptor),
             ("rgbd_descriptor", sensors.rgbd_descriptor)) if port is not None}
         names += tuple(sensor_ports)
+    if system.cpm is not None:
+        sensor_ports["estimated_contact"] = system.cpm.contact_output
+        sensor_ports["contact_probabilities"] = system.cpm.contact_probabilities_output
+        names += ("estimated_contact", "contact_probabilities")
     clouds = [] if sensors is not None and config.record_clouds and sensors.lidar_cloud else None
     rows = {name: [] for name in names}
 
@@ -204,6 +217,8 @@ def summarize(series, config: SystemConfig, target, system_name, end_reason, err
         min_distance, t_min = float(distance[index]), float(series["time"][index])
         swept = swept_angle_normalised(series["time"], series["base_pose"][:, 2], t_min)
     sim_time = float(series["time"][-1]) if len(series["time"]) else 0.0
+    estimate = estimate_metrics(series["contact"], series["estimated_contact"]) \
+        if "estimated_contact" in series else {}
     friction = config.world.friction
     return TrialSummary(
         system=system_name or config.contact_source, object=config.world.object,
@@ -212,4 +227,4 @@ def summarize(series, config: SystemConfig, target, system_name, end_reason, err
         end_reason=end_reason, min_distance=min_distance, min_distance_time=t_min,
         mean_abs_l=mean_abs_l(series["contact"]), swept_angle_norm=swept, sim_time=sim_time,
         wall_time=wall_time, real_time_factor=sim_time / wall_time if wall_time > 0 else 0.0,
-        error=error)
+        error=error, **estimate)

@@ -1,0 +1,65 @@
+"""Substitute systems: a CPM on the LiDAR or RGB-D descriptor drives the RPS while the skin is
+logged as truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_push.experiments.metrics import estimate_metrics
+from drake_push.experiments.system import build_system, load_system_config
+from drake_push.experiments.trial import configure, run_trial
+
+
+def test_estimate_metrics_by_hand():
+    truth = [[0, 0.0], [1, 0.10], [2, -0.05], [1, 0.20]]
+    estimate = [[0, 0.0], [1, 0.13], [1, -0.01], [0, 0.0]]
+    metrics = estimate_metrics(truth, estimate)
+    # l over the two samples both see contact: errors 0.03 and 0.04 → RMSE sqrt(0.00125).
+    assert metrics["l_rmse"] == pytest.approx(math.sqrt((0.03 ** 2 + 0.04 ** 2) / 2))
+    assert metrics["presence_accuracy"] == pytest.approx(3 / 4)  # the last one missed contact
+    assert metrics["type_accuracy"] == pytest.approx(2 / 4)
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory):
+    """A CPM trained for two epochs on random windows: wiring, not skill."""
+    from drake_push.perception.checkpoint import save_cpm
+    from drake_push.perception.training import TrainingConfig, train_cpm
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0.0, 0.31, (64, 20, 12)).astype(np.float32)
+    kinds = rng.integers(0, 3, 64)
+    l = np.where(kinds > 0, rng.uniform(-0.2, 0.2, 64), 0.0).astype(np.float32)
+    result = train_cpm(X[:48], l[:48], kinds[:48], X[48:], l[48:], kinds[48:],
+                       TrainingConfig(epochs=2, progress=False))
+    directory = tmp_path_factory.mktemp("cpm")
+    save_cpm(result.model, directory)
+    return directory
+
+
+@pytest.mark.parametrize("name", ["lidar", "rgbd"])
+def test_substitute_system_wires_the_cpm_and_logs_the_truth(name, tiny_model):
+    config = configure(load_system_config(name), "box", "mu1")
+    config.cpm.model_dir = str(tiny_model)
+    config.trial.max_time = 3.0
+    system = build_system(config, [2.0, 2.0])
+    names = {s.get_name() for s in system.diagram.GetSystems()}
+    assert {"cpm", "tactile_skin", f"{name}_descriptor"} <= names
+    assert ("lidar_descriptor" in names) == (name == "lidar")  # only the driving sensor
+    result = run_trial(config, [2.0, 2.0])
+    series, summary = result.series, result.summary
+    n = len(series["time"])
+    assert series["estimated_contact"].shape == (n, 2)
+    np.testing.assert_allclose(series["contact_probabilities"].sum(axis=1), 1.0, atol=1e-5)
+    # Before 20 descriptors (2 s) the CPM says "no contact" and the robot approaches.
+    assert np.all(series["estimated_contact"][:19, 0] == 0)
+    assert series[f"{name}_descriptor"].shape == (n, 12)
+    assert 0.0 <= summary.presence_accuracy <= 1.0 and 0.0 <= summary.type_accuracy <= 1.0
+
+
+def test_missing_model_is_a_clear_error(tmp_path):
+    config = load_system_config("lidar")
+    config.cpm.model_dir = str(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="no trained CPM in cpm.model_dir"):
+        build_system(config, [2.0, 2.0])
