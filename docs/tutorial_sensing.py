@@ -18,6 +18,12 @@
 # LiDAR cloud, the voxel grid and the proximity vectors over the bumper — the paper's framework
 # figure — next to the RGB-D path (segmentation mask and Canny edges).
 #
+# By default the camera renders only its depth image, at 256 x 144 (the D435i's smallest depth
+# mode): the label-free segmenter works on depth, and the edges are taken from the mask of the
+# object's pixels inside the ROI (`RgbdDescriptorConfig.edge_source = "roi_mask"`), which agrees
+# with the paper's colour edges within ~1 cm and costs a quarter of a colour render. Here colour
+# and labels are rendered too, for the figure and to score the mask.
+#
 # Run it as a script (`python docs/tutorial_sensing.py`, add `--short` or set
 # `DRAKE_PUSH_TUTORIAL_SHORT=1` for a quick run) or open it as a notebook with jupytext. The
 # figure goes to `DRAKE_PUSH_TUTORIAL_OUT` (default: a new temporary folder). Rendering is
@@ -43,6 +49,7 @@ from drake_push.sensing.descriptor import (
     voxel_occupancy,
 )
 from drake_push.sensing.rendering import label_mask, object_labels
+from drake_push.sensing.rgbd import RgbdCameraConfig
 from drake_push.sensing.segmentation import mask_iou
 from drake_push.sensing.visual import VisualSensorsConfig, add_visual_sensors
 from drake_push.sim.world import (
@@ -69,13 +76,13 @@ PUSH_TIME = 1.5 if SHORT else 4.0
 builder = DiagramBuilder()
 world = add_world(builder, WorldConfig(object="box",
                                        placement=ObjectPlacement(gap=0.04, yaw_deg=20.0)))
-config = VisualSensorsConfig()
+config = VisualSensorsConfig(rgbd=RgbdCameraConfig(render_color=True, render_label=True))
 sensors = add_visual_sensors(builder, world, config)
 print(f"LiDAR: {sensors.lidar.lookup.size} of {32 * config.lidar.columns} beams pass through "
       f"the ROI, rendered by {len(sensors.lidar.cameras)} depth cameras "
       + ", ".join(f"{c.width}x{c.height}" for c in sensors.lidar.cameras))
 print(f"camera: {config.rgbd.width}x{config.rgbd.height}, "
-      f"f = {sensors.rgbd_camera.K[0, 0]:.1f} px")
+      f"f = {sensors.rgbd_camera.K[0, 0]:.1f} px, edges from {config.rgbd_descriptor.edge_source!r}")
 
 # The robot drives straight ahead at 0.05 m/s (the base's in-plant velocity actuators).
 drive = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0, 0.05, 0.0, 0.0]))
@@ -166,8 +173,17 @@ ax = axes[1, 0]
 shown = color[..., :3].copy()
 shown[mask] = (0.5 * shown[mask] + [0, 90, 0]).astype(np.uint8)
 ax.imshow(shown)
-uv = edge_pixels(color, mask)  # the Canny edges of the masked image (before the ROI filter)
-ax.plot(uv[:, 0], uv[:, 1], ",", c="tab:red")
+# The edge points the descriptor used (outline of the mask inside the ROI), projected back,
+# and the paper's Canny edges of the masked colour image, which also find the top crease.
+camera = sensors.rgbd_camera
+X_CR = camera.X_RC.inverse()
+p_C = (X_CR.rotation().matrix() @ edges.T).T + X_CR.translation()
+K = camera.K
+ax.plot(K[0, 0] * p_C[:, 0] / p_C[:, 2] + K[0, 2], K[1, 1] * p_C[:, 1] / p_C[:, 2] + K[1, 2],
+        ".", ms=3, c="tab:red", label="descriptor edges (ROI mask)")
+uv = edge_pixels(color, mask)
+ax.plot(uv[:, 0], uv[:, 1], ".", ms=1, c="yellow", label="colour edges (paper)")
+ax.legend(loc="upper right", fontsize=8)
 ax.set(title=f"RGB-D: label-free mask (IoU {mask_iou(mask, truth):.2f} vs labels) and edges",
        xticks=[], yticks=[])
 

@@ -324,6 +324,44 @@ def test_accepts_drake_point_cloud():
     np.testing.assert_allclose(proximity_descriptor(cloud, CFG), proximity_descriptor(face, CFG), atol=1e-6)
 
 
+def test_float32_input_keeps_float64_semantics_without_copies():
+    """Float32 clouds (a PointCloud's xyzs(), its (N, 3) transpose) are compared in float32 with
+    thresholds equivalent to the float64 bounds: a float32 point is inside exactly when its
+    float64 value is, including points that round onto a bound."""
+    from pydrake.perception import PointCloud
+
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([0.25, -0.35, -0.45], [0.70, 0.35, 0.55], (4000, 3))
+    # float32 neighbours of every bound, on both sides
+    for axis, (lo, hi) in enumerate([(CFG.x_min, CFG.x_max), (CFG.y_min, CFG.y_max),
+                                      (CFG.z_min, CFG.z_max)]):
+        for bound in (lo, hi):
+            b32 = np.float32(bound)
+            for v in (np.nextafter(b32, np.float32(-1)), b32, np.nextafter(b32, np.float32(1))):
+                p = np.array([0.45, 0.02, 0.0], np.float32)
+                p[axis] = v
+                pts = np.vstack([pts, p])
+    pts32 = pts.astype(np.float32)
+    as64 = pts32.astype(float)
+    cloud = PointCloud(len(pts32))
+    cloud.mutable_xyzs()[:] = pts32.T
+    for fn in (proximity_descriptor, edge_descriptor, proximity_vectors):
+        expected = fn(as64, CFG)
+        np.testing.assert_array_equal(fn(pts32, CFG), expected)
+        np.testing.assert_array_equal(fn(cloud, CFG), expected)
+        np.testing.assert_array_equal(fn(np.asfortranarray(pts32), CFG), expected)
+        np.testing.assert_array_equal(fn(cloud.xyzs().T, CFG), expected)
+    np.testing.assert_array_equal(voxel_occupancy(pts32, CFG), voxel_occupancy(as64, CFG))
+    assert len(roi_filter(as64, CFG)) == int(voxel_occupancy(pts32, CFG).sum())
+
+
+def test_integer_and_list_input():
+    pts = [[0, 0, 0], [1, 0, 0]]
+    np.testing.assert_allclose(proximity_descriptor(pts, CFG), CFG.empty_descriptor())
+    np.testing.assert_allclose(proximity_descriptor(np.array(pts, np.int64), CFG),
+                               CFG.empty_descriptor())
+
+
 # --- RGB-D path -------------------------------------------------------------------------------
 
 

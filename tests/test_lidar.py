@@ -36,6 +36,7 @@ from drake_push.sensing.lidar import (
     add_lidar,
     beam_directions,
     beam_spacing_on_plane,
+    lidar_points,
     sample_ranges,
 )
 from drake_push.sensing.rendering import (
@@ -103,6 +104,7 @@ def test_beam_table_is_the_os0_32_uniform_model():
     ("elevations_deg", [], "lidar.elevations_deg"),
     ("mount", SensorMount(xyz=[0.0, 0.0]), "lidar.mount.xyz"),
     ("seed", -1, "lidar.seed"),
+    ("vertical_pitch_deg", 0.0, "lidar.vertical_pitch_deg"),
 ])
 def test_config_validate_names_the_field(field, value, message):
     with pytest.raises(ValueError, match=message.replace(".", r"\.")):
@@ -223,6 +225,40 @@ def test_ranges_match_analytic_ray_cast_per_beam():
     error = np.abs(ranges[both] - t[both])
     assert np.median(error) < 5e-4
     assert np.percentile(error, 95) < 5e-3
+
+
+@pytest.mark.parametrize("interpolation", ["bilinear", "nearest"])
+def test_scan_equals_the_reference_pipeline(interpolation):
+    """`scan` (self-filter on precomputed distances along each ray) returns what
+    `lidar_points(sample_ranges(...))` (self-filter on the points) does, noise included."""
+    _, context, world, lidar = build("cylinder", ObjectPlacement(gap=0.0, lateral=0.1),
+                                     range_noise=0.01, interpolation=interpolation,
+                                     max_range=1.2)
+    qo = query_object(lidar, context)
+    flat = np.concatenate([d.ravel() for d in lidar.render_depths(qo)])
+    ranges, dirs = sample_ranges(flat, lidar.lookup, interpolation)
+    noise = np.random.default_rng(3).normal(0.0, 0.01, ranges.shape)
+    cfg = lidar.config
+    expected = lidar_points(ranges, dirs, lidar.lookup.origin, cfg.min_range, cfg.max_range,
+                            noise, robot_boxes(world, cfg.self_filter_margin))
+    got = lidar.scan(qo, np.random.default_rng(3))
+    assert got.shape == expected.shape and len(got) > 1000
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    # the robot was in view: without the self-filter there are more returns
+    unfiltered = lidar_points(ranges, dirs, lidar.lookup.origin, cfg.min_range, cfg.max_range,
+                              noise)
+    assert len(unfiltered) > len(got) + 100
+
+
+def test_vertical_pitch_sets_the_image_rows():
+    _, context, _, lidar = build(vertical_pitch_deg=1.0)
+    _, _, _, default = build()
+    for cam, ref in zip(lidar.cameras, default.cameras):
+        assert cam.width == ref.width and cam.height < 0.55 * ref.height
+        assert cam.focal_y == pytest.approx(1 / math.tan(math.radians(1.0)))
+    d = proximity_descriptor(lidar.scan(query_object(lidar, context)))
+    np.testing.assert_allclose(d[2:10], 0.14, atol=0.01)
+    np.testing.assert_allclose(np.delete(d, np.arange(2, 10)), EMPTY)
 
 
 def test_nearest_interpolation_also_matches_the_box():

@@ -49,20 +49,27 @@ def closed_form_depth(camera, world):
     return t.reshape(shape), hit.reshape(shape), primitives
 
 
-@pytest.fixture(scope="module")
-def box_scene():
-    return build(depth_noise_scale=0.0)
+@pytest.fixture(scope="module", params=[(256, 144), (424, 240)], ids=["256x144", "424x240"])
+def box_scene(request):
+    width, height = request.param
+    return build(depth_noise_scale=0.0, width=width, height=height, render_color=True,
+                 render_label=True)
 
 
 def test_default_mode_and_intrinsics_from_the_published_fov():
     config = RgbdCameraConfig().validate()
-    assert (config.width, config.height) == (424, 240)
+    assert (config.width, config.height) == (256, 144)  # the smallest depth mode
+    assert not config.render_color and not config.render_label  # depth only by default
+    assert config.effective_min_depth == pytest.approx(0.28 * 256 / 848)
+    config = RgbdCameraConfig(width=424, height=240).validate()
     info = config.camera_info()
     assert info.focal_x() == pytest.approx(212 / math.tan(math.radians(43.5)))
     assert info.focal_y() == pytest.approx(120 / math.tan(math.radians(29.0)))
     assert 2 * math.degrees(math.atan(212 / info.focal_x())) == pytest.approx(87.0)
     assert config.effective_min_depth == pytest.approx(0.14)
     assert RgbdCameraConfig(width=848, height=480).effective_min_depth == pytest.approx(0.28)
+    for width, height in ((480, 270), (256, 144)):
+        RgbdCameraConfig(width=width, height=height).validate()
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -71,6 +78,7 @@ def test_default_mode_and_intrinsics_from_the_published_fov():
     (dict(min_depth=20.0), "rgbd.min_depth"),
     (dict(depth_noise_scale=-1.0), "rgbd.depth_noise_scale"),
     (dict(period=-0.1), "rgbd.period"),
+    (dict(render_color=1), "rgbd.render_color"),
     (dict(mount=SensorMount(rpy_deg=[0.0, float("nan"), 0.0])), r"rgbd.mount.rpy_deg\[1\]"),
 ])
 def test_config_validate_names_the_field(overrides, message):
@@ -108,7 +116,8 @@ def test_depth_and_label_match_the_closed_form(box_scene):
     _, context, world, camera = box_scene
     qo = camera.query_object_input.Eval(camera.GetMyContextFromRoot(context))
     color, depth, label = camera.render(qo)
-    assert color.shape == (240, 424, 4) and depth.shape == (240, 424)
+    width, height = camera.config.width, camera.config.height
+    assert color.shape == (height, width, 4) and depth.shape == (height, width)
     # The pixel rays have unit z in the camera frame, so the ray parameter is the depth.
     expected_depth, hit, primitives = closed_form_depth(camera, world)
     ok = np.isfinite(depth) & np.isfinite(expected_depth)
@@ -118,7 +127,7 @@ def test_depth_and_label_match_the_closed_form(box_scene):
     labels = np.array([p.label for p in primitives])[hit]
     truth = np.isin(labels, object_labels(world))
     rendered = label_mask(label, object_labels(world))
-    assert rendered.sum() > 20000
+    assert rendered.sum() > 20000 * (width * height) / (424 * 240)
     assert np.count_nonzero(rendered != truth) < 0.01 * rendered.sum()
 
 
@@ -128,7 +137,7 @@ def test_object_points_lie_on_the_box(box_scene):
     _, context, world, camera = box_scene
     qo = camera.query_object_input.Eval(camera.GetMyContextFromRoot(context))
     _, depth, label = camera.render(qo)
-    model = CameraModel(camera.K, camera.X_RC, 424, 240)
+    model = CameraModel(camera.K, camera.X_RC, camera.config.width, camera.config.height)
     mask = label_mask(label, object_labels(world))
     points = camera.X_RC.translation() + depth[mask][:, None] * model.rays_R()[mask]
     assert points[:, 0].min() == pytest.approx(0.45, abs=2e-3)
@@ -146,7 +155,7 @@ def test_min_depth_blanks_close_pixels():
 
 
 def test_frames_are_captured_in_the_periodic_event_only():
-    diagram, context, world, camera = build()
+    diagram, context, world, camera = build(render_color=True, render_label=True)
     calls = []
     render_images = camera.render_images
     camera.render_images = lambda *args: calls.append(1) or render_images(*args)
@@ -158,7 +167,7 @@ def test_frames_are_captured_in_the_periodic_event_only():
     label = np.asarray(camera.label_image_output.Eval(camera_context).data)[..., 0]
     color = np.asarray(camera.color_image_output.Eval(camera_context).data)
     assert np.isfinite(depth).mean() > 0.99
-    assert label_mask(label, object_labels(world)).sum() > 20000
+    assert label_mask(label, object_labels(world)).sum() > 5000
     assert color[..., :3].std() > 10
     assert len(calls) == 3  # evaluating the outputs renders nothing
 
@@ -178,11 +187,32 @@ def test_depth_noise_is_seeded_per_context():
     assert np.abs(first[finite] - third[finite]).max() > 1e-3
 
 
-def test_label_image_is_optional():
-    _, context, _, camera = build(render_label=False)
-    assert camera.label_image_output is None
+def test_colour_and_label_images_are_optional():
+    """By default only the depth image is rendered (and its port declared)."""
+    _, context, _, camera = build()
+    assert camera.color_image_output is None and camera.label_image_output is None
+    assert [camera.get_output_port(i).get_name() for i in range(camera.num_output_ports())] \
+        == ["depth_image"]
     qo = camera.query_object_input.Eval(camera.GetMyContextFromRoot(context))
-    assert camera.render(qo)[2] is None
+    color, depth, label = camera.render(qo)
+    assert color is None and label is None and depth.shape == (144, 256)
+    _, _, _, camera = build(render_color=True)
+    assert camera.color_image_output is not None and camera.label_image_output is None
+
+
+def test_noise_is_added_in_place_with_the_same_result():
+    depth = np.full((30, 40), 0.8, np.float32)
+    depth[0, :5], depth[1, :5], depth[2, :5] = 0.0, np.inf, np.nan
+    depth[3, :5] = 0.05  # below Min-Z
+    expected = noisy_depth(depth, 134.9, np.random.default_rng(5), min_depth=0.0845,
+                           max_depth=3.0)
+    z = depth.copy()
+    out = noisy_depth(z, 134.9, np.random.default_rng(5), min_depth=0.0845, max_depth=3.0,
+                      out=z)
+    assert out is z
+    np.testing.assert_array_equal(z, expected)
+    assert np.all(np.isinf(z[:3, :5])) and np.all(z[3, :5] == 0.0)
+    assert np.abs(z[4:] - 0.8).max() > 1e-3  # noise was added
 
 
 def test_an_invisible_object_is_an_error(tmp_path):

@@ -29,22 +29,26 @@ from drake_push.sensing.segmentation import (
     DepthSegmenter,
     DepthSegmenterConfig,
     LabelSegmenter,
+    discontinuity_far_side,
     mask_iou,
+    regrow,
 )
 from drake_push.sensing.visual import VisualSensorsConfig, add_visual_sensors
 from drake_push.sim.world import ObjectPlacement, WorldConfig, add_world
 
 
-def camera_and_world(obj="box", placement=ObjectPlacement(gap=0.10)):
+def camera_and_world(obj="box", placement=ObjectPlacement(gap=0.10), **camera):
     builder = DiagramBuilder()
     world = add_world(builder, WorldConfig(object=obj, placement=placement))
-    camera = add_rgbd_camera(builder, world, RgbdCameraConfig())
+    camera = add_rgbd_camera(builder, world, RgbdCameraConfig(**camera))
     model = CameraModel(camera.K, camera.X_RC, camera.config.width, camera.config.height)
     return model, world, camera
 
 
-def synthetic_frame(model, primitives, object_labels_, noise_seed=None, focal=223.4):
-    """(colour, depth, true mask) ray-cast through every pixel."""
+def synthetic_frame(model, primitives, object_labels_, noise_seed=None, focal=None):
+    """(colour, depth, true mask) ray-cast through every pixel; the noise is the camera's
+    (focal length `model.K[0, 0]` unless given)."""
+    focal = model.K[0, 0] if focal is None else focal
     t, hit = raycast(model.X_RC_matrix()[:3, 3], model.rays_R().reshape(-1, 3), primitives)
     depth = t.reshape(model.height, model.width).astype(np.float32)
     labels = np.array([p.label for p in primitives])[hit].reshape(depth.shape)
@@ -88,20 +92,21 @@ def test_config_validate_names_the_field(field, value):
         DepthSegmenterConfig(**{field: value}).validate()
 
 
+@pytest.mark.parametrize("mode", [(256, 144), (424, 240)], ids=["256x144", "424x240"])
 @pytest.mark.parametrize("obj, placement", [
     ("box", ObjectPlacement(gap=0.10)),
     ("cylinder", ObjectPlacement(gap=0.0, lateral=0.1)),
     ("nonuniform_box", ObjectPlacement(gap=0.02, yaw_deg=30)),
 ])
-def test_depth_segmenter_on_closed_form_frames(obj, placement):
-    model, world, _ = camera_and_world(obj, placement)
+def test_depth_segmenter_on_closed_form_frames(obj, placement, mode):
+    model, world, _ = camera_and_world(obj, placement, width=mode[0], height=mode[1])
     primitives = scene_primitives(world)
     labels = object_labels(world)
     seg = DepthSegmenter()
     seg.reset(model, exclude_boxes=robot_boxes(world))
     for noise in (None, 1):
         color, depth, truth = synthetic_frame(model, primitives, labels, noise)
-        assert truth.sum() > 10000
+        assert truth.sum() > 10000 * (mode[0] * mode[1]) / (424 * 240)
         assert mask_iou(seg.segment(color, depth), truth) > 0.95
 
 
@@ -115,6 +120,59 @@ def test_robot_exclusion_separates_an_object_touching_the_robot():
     assert mask_iou(seg.segment(color, depth), truth) > 0.97
     seg.reset(model)
     assert mask_iou(seg.segment(color, depth), truth) < 0.9
+
+
+def _regrow_reference(mask, depth, keep, edge_abs, edge_rel):
+    """The whole-image formulation of `regrow` (4-neighbour sums by convolution)."""
+    import cv2
+
+    m = mask.astype(np.float32)
+    z = np.where(mask, depth, 0).astype(np.float32)
+    cross = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], np.float32)
+    count = cv2.filter2D(m, -1, cross, borderType=cv2.BORDER_CONSTANT)
+    total = cv2.filter2D(z, -1, cross, borderType=cv2.BORDER_CONSTANT)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = total / count
+        grow = keep & ~mask & (count > 0) & (np.abs(depth - mean) <= edge_abs + edge_rel * mean)
+    return mask | grow
+
+
+def _far_side_reference(z, edge_abs, edge_rel):
+    far = np.zeros(z.shape, bool)
+    for a, b, fa, fb in ((z[:, :-1], z[:, 1:], far[:, :-1], far[:, 1:]),
+                         (z[:-1, :], z[1:, :], far[:-1, :], far[1:, :])):
+        with np.errstate(invalid="ignore"):
+            near = np.minimum(a, b)
+            jump = (np.abs(a - b) > edge_abs + edge_rel * near) & np.isfinite(near)
+        fa |= jump & (a > b)
+        fb |= jump & (b > a)
+    return far
+
+
+def test_regrow_and_discontinuities_match_their_whole_image_definitions():
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        h, w = rng.integers(3, 40, 2)
+        depth = (1 + 0.05 * rng.standard_normal((h, w))).astype(np.float32)
+        depth[rng.random((h, w)) < 0.1] = np.inf
+        mask = rng.random((h, w)) < rng.random()
+        keep = rng.random((h, w)) < 0.9
+        np.testing.assert_array_equal(regrow(mask, depth, keep, 0.03, 0.03),
+                                      _regrow_reference(mask, depth, keep, 0.03, 0.03))
+        np.testing.assert_array_equal(discontinuity_far_side(depth, 0.03, 0.03),
+                                      _far_side_reference(depth, 0.03, 0.03))
+
+
+def test_tracking_and_seeding_give_the_same_mask(box_setup):
+    """The tracking path (labels only, overlap with the previous mask) picks the component the
+    seeding path (with statistics) picks on the same frame."""
+    model, world, primitives = box_setup
+    color, depth, truth = synthetic_frame(model, primitives, object_labels(world), 3)
+    tracker = DepthSegmenter()
+    tracker.reset(model, exclude_boxes=robot_boxes(world))
+    first = tracker.segment(color, depth)
+    assert tracker.tracking and mask_iou(first, truth) > 0.95
+    np.testing.assert_array_equal(tracker.segment(color, depth), first)
 
 
 def test_tracks_the_object_out_of_the_seed_region(box_setup):
@@ -150,12 +208,13 @@ def test_reseeds_when_the_object_is_lost(box_setup):
 
 def test_invalid_depth_gives_an_empty_mask(box_setup):
     model, world, _ = box_setup
+    shape = (model.height, model.width)
     seg = DepthSegmenter()
     with pytest.raises(ValueError, match="reset"):
-        seg.segment(None, np.zeros((240, 424)))
+        seg.segment(None, np.zeros(shape))
     seg.reset(model, roi=DescriptorConfig(), exclude_boxes=robot_boxes(world))
     for fill in (np.nan, np.inf, 0.0):
-        assert not seg.segment(None, np.full((240, 424), fill)).any()
+        assert not seg.segment(None, np.full(shape, fill)).any()
     with pytest.raises(ValueError, match="shape"):
         seg.segment(None, np.ones((10, 10)))
 
@@ -170,7 +229,7 @@ def test_depth_segmenter_while_pushing(obj, placement):
     builder = DiagramBuilder()
     world = add_world(builder, WorldConfig(object=obj, placement=placement))
     sensors = add_visual_sensors(builder, world, VisualSensorsConfig(
-        lidar_enabled=False, lidar=LidarConfig()))
+        lidar_enabled=False, lidar=LidarConfig(), rgbd=RgbdCameraConfig(render_label=True)))
     drive = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0, 0.05, 0.0, 0.0]))
     builder.Connect(drive.get_output_port(), world.plant.get_desired_state_input_port(world.base))
     diagram = builder.Build()

@@ -3,7 +3,8 @@
 A system YAML (`systems/*.yaml`) is loaded into `SystemConfig` with
 `pydrake.common.yaml.yaml_load_typed`; unknown keys are errors. `build_system` turns a config and
 a target into one Diagram: world (plant + scene graph), OmniBase, TactileSkin and the RPS, with
-the RPS `contact` input wired to the system's `contact_source`.
+the RPS `contact` input wired to the system's `contact_source` — the skin, or the CPM on a visual
+sensor's descriptor — and, when asked, the visual sensors recording.
 """
 
 import dataclasses
@@ -211,8 +212,8 @@ def aligned_sensors(config: SystemConfig) -> VisualSensorsConfig:
 
 
 def _make_cpm(config: SystemConfig):
-    """The CPM of `config`, sampling each descriptor half a processing delay after it is ready
-    and before the controller's update."""
+    """The CPM of `config`, sampling each descriptor half a plant step after it is ready, so
+    its estimate is there for the controller's next update."""
     from drake_push.perception.cpm_system import ContactPerceptionModule
 
     return ContactPerceptionModule.from_directory(

@@ -13,6 +13,7 @@ P_start_s the centre of the column's first cell, and an empty column reads x_max
 Cell edges are half-open, a_m <= x < a_{m+1}: a point on an edge belongs to the higher cell.
 """
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
@@ -103,26 +104,78 @@ def _as_points(points) -> np.ndarray:
     return arr
 
 
+def _columns(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, y, z views (float32 or float64, any strides, no copy) of an (N, 3) array-like or a
+    Drake PointCloud (whose xyzs() is 3 x N float32)."""
+    if hasattr(points, "xyzs"):
+        xyz = np.asarray(points.xyzs())
+        if xyz.ndim != 2 or xyz.shape[0] != 3:
+            raise ValueError(f"points.xyzs() must have shape (3, N), got {xyz.shape}")
+        return xyz[0], xyz[1], xyz[2]
+    arr = np.asarray(points)
+    if arr.dtype != np.float32 and arr.dtype != np.float64:
+        arr = arr.astype(float)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {arr.shape}")
+    return arr[:, 0], arr[:, 1], arr[:, 2]
+
+
+@functools.lru_cache(maxsize=64)
+def _float32_bounds(bounds: tuple) -> tuple:
+    """Float32 thresholds for (lo, hi, lo, hi, ...) float64 bounds such that, for every float32
+    v, v > lo32 <=> v > lo and v < hi32 <=> v < hi exactly: float32 input is then compared
+    without a float64 copy and with float64 semantics."""
+    out = []
+    with np.errstate(over="ignore"):
+        for k, value in enumerate(bounds):
+            t = np.float32(value)
+            if k % 2 == 0 and float(t) > value:  # lower bound: the largest float32 <= value
+                t = np.nextafter(t, np.float32(-np.inf))
+            elif k % 2 == 1 and float(t) < value:  # upper bound: the smallest float32 >= value
+                t = np.nextafter(t, np.float32(np.inf))
+            out.append(t)
+    return tuple(out)
+
+
 def _roi_xy(points, cfg: DescriptorConfig) -> tuple[np.ndarray, np.ndarray]:
-    """x and y (contiguous) of the points strictly inside the ROI; drops NaN / inf."""
-    # One transposed copy makes the six comparisons run on contiguous rows (2x faster).
-    x, y, z = np.ascontiguousarray(_as_points(points).T)
+    """float64 x and y (contiguous) of the points strictly inside the ROI; drops NaN / inf.
+
+    Two stages, so that only the x column of the whole cloud is read contiguously: the x test
+    (which rejects most of a LiDAR scan), then the y and z tests on the points that pass it.
+    Float32 input is compared in float32 against thresholds with float64 semantics.
+    """
+    x, y, z = _columns(points)
+    bounds = (cfg.x_min, cfg.x_max, cfg.y_min, cfg.y_max, cfg.z_min, cfg.z_max)
+    if x.dtype == np.float32:
+        bounds = _float32_bounds(bounds)
+    x = np.ascontiguousarray(x)  # one strided copy of x: the comparisons then run contiguous
     # NaN and +-inf fail the strict comparisons, so they are dropped here.
-    mask = x > cfg.x_min
-    mask &= x < cfg.x_max
-    mask &= y > cfg.y_min
-    mask &= y < cfg.y_max
-    mask &= z > cfg.z_min
-    mask &= z < cfg.z_max
-    return x[mask], y[mask]
+    mask = x > bounds[0]
+    mask &= x < bounds[1]
+    x, y, z = x[mask], y[mask], z[mask]
+    mask = y > bounds[2]
+    mask &= y < bounds[3]
+    mask &= z > bounds[4]
+    mask &= z < bounds[5]
+    x, y = x[mask], y[mask]
+    if x.dtype == np.float32:
+        x, y = x.astype(float), y.astype(float)
+    return x, y
 
 
 def _cell_indices(x: np.ndarray, y: np.ndarray, cfg: DescriptorConfig):
-    """Cell m = floor((x - x_min)/g_x) and column s = floor((y - y_min)/g_y), clipped."""
-    m = np.floor((x - cfg.x_min) / cfg.g_x + _EDGE_TOL).astype(np.intp)
-    s = np.floor((y - cfg.y_min) / cfg.g_y + _EDGE_TOL).astype(np.intp)
-    np.clip(m, 0, cfg.M - 1, out=m)
-    np.clip(s, 0, cfg.S - 1, out=s)
+    """Cell m = floor((x - x_min)/g_x) and column s = floor((y - y_min)/g_y), clipped, for
+    points strictly inside the ROI (so the quotients are positive and truncation is floor)."""
+    m = x - cfg.x_min
+    m /= cfg.g_x
+    m += _EDGE_TOL
+    m = m.astype(np.intp)
+    s = y - cfg.y_min
+    s /= cfg.g_y
+    s += _EDGE_TOL
+    s = s.astype(np.intp)
+    np.minimum(m, cfg.M - 1, out=m)
+    np.minimum(s, cfg.S - 1, out=s)
     return m, s
 
 
@@ -161,15 +214,22 @@ def proximity_vectors(points, cfg: DescriptorConfig | None = None) -> np.ndarray
     M, S = cfg.M, cfg.S
     if x.size == 0:
         return np.full(S, cfg.x_max)
-    m, s = _cell_indices(x, y, cfg)
-    key = s * M + m  # column-major so each column's cells are one contiguous row
-    counts = np.bincount(key, minlength=M * S).reshape(S, M)
-    sums = np.bincount(key, weights=x, minlength=M * S).reshape(S, M)
-    occupied = counts > 0
-    m_min = occupied.argmax(axis=1)  # first True = nearest occupied cell
-    cols = np.arange(S)
-    n = counts[cols, m_min]
-    return np.where(n > 0, sums[cols, m_min] / np.maximum(n, 1), cfg.x_max)
+    m, key = _cell_indices(x, y, cfg)
+    key *= M
+    key += m  # s * M + m: column-major, so each column's cells are one contiguous row
+    counts = np.bincount(key, minlength=M * S)
+    sums = np.bincount(key, weights=x, minlength=M * S)
+    nearest = (counts.reshape(S, M) > 0).argmax(axis=1)  # first occupied cell of each column
+    nearest += _column_starts(M, S)
+    n = counts[nearest]
+    return np.where(n > 0, sums[nearest] / np.maximum(n, 1), cfg.x_max)
+
+
+@functools.lru_cache(maxsize=16)
+def _column_starts(M: int, S: int) -> np.ndarray:
+    starts = np.arange(S) * M
+    starts.flags.writeable = False
+    return starts
 
 
 def _norms(end_x: np.ndarray, cfg: DescriptorConfig) -> np.ndarray:
@@ -234,9 +294,10 @@ def backproject(depth, pixels_uv, K) -> np.ndarray:
     """(K, 3) camera-frame points (m) of pixels (u, v) with pinhole intrinsics K (3 x 3).
 
     depth is (H, W) in m (Drake's depth image squeezes to this). Camera frame: x right, y down,
-    z along the optical axis. Pixels whose depth is <= 0, NaN or inf are dropped.
+    z along the optical axis. Pixels whose depth is <= 0, NaN or inf are dropped. Only the
+    depths of the given pixels are read (and converted to float64).
     """
-    depth = np.asarray(depth, dtype=float)
+    depth = np.asarray(depth)
     if depth.ndim == 3 and depth.shape[2] == 1:
         depth = depth[..., 0]
     if depth.ndim != 2:
@@ -253,9 +314,10 @@ def backproject(depth, pixels_uv, K) -> np.ndarray:
     h, w = depth.shape
     if u.min() < 0 or v.min() < 0 or u.max() >= w or v.max() >= h:
         raise ValueError(f"pixels_uv must lie inside the {w} x {h} image")
-    z = depth[v.astype(np.intp), u.astype(np.intp)]
+    z = depth[v.astype(np.intp), u.astype(np.intp)].astype(float)
     ok = np.isfinite(z) & (z > 0)
-    u, v, z = u[ok], v[ok], z[ok]
+    if not ok.all():
+        u, v, z = u[ok], v[ok], z[ok]
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     return np.column_stack([z * (u - cx) / fx, z * (v - cy) / fy, z])
 

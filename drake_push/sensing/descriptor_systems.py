@@ -1,10 +1,20 @@
 """Drake Systems that turn sensor frames into the S = 12 proximity descriptor at the sensor rate.
 
 `LidarDescriptor`: a base-frame cloud -> `proximity_descriptor` (the paper's LiDAR path).
-`RgbdDescriptor`: colour + depth (+ label) -> segment the pushed object -> Canny edges of the
-masked image -> back-project with the intrinsics and depth -> base frame -> `edge_descriptor`
-(the paper's RGB-D path). The math is in plain functions (`rgbd_edge_points`) and in
+`RgbdDescriptor`: depth (+ colour, + label) -> segment the pushed object -> Canny edges ->
+back-project with the intrinsics and depth -> base frame -> `edge_descriptor` (the paper's RGB-D
+path). The math is in plain functions (`rgbd_edge_points`, `roi_pixels`) and in
 `drake_push.sensing.descriptor`; the Systems only move data between ports.
+
+Edge source (`RgbdDescriptorConfig.edge_source`): the paper runs Canny on the masked colour image
+("color"), which needs the colour render (~4x the depth render's cost on a CPU renderer). The
+default "roi_mask" runs Canny on the mask of the object's pixels that back-project inside the
+ROI instead: the outline of the object's part in the ROI. Its lower side runs across the
+object's faces where the ROI's z band cuts them off above the floor (or where the robot's top
+plate hides them), so every column the object occupies gets an edge on its near face, as the
+colour edges of the top crease give it; on the test scenes the two agree within 1 cm (see
+`tests/test_descriptor_systems.py`). "mask", the outline of the whole mask, misses the middle of
+a box face: its lower edge stands on the floor, below the ROI.
 
 Both Systems sample their inputs in a periodic event (`period`, `offset`): give them the sensor's
 period and an offset a little after the sensor's frame times, or they read the previous frame.
@@ -38,6 +48,7 @@ from drake_push.sensing.segmentation import (
 )
 
 SEGMENTERS = ("depth", "label")
+EDGE_SOURCES = ("color", "mask", "roi_mask")
 
 
 def _check_timing(name: str, period: float, offset: float) -> None:
@@ -57,9 +68,15 @@ class RgbdDescriptorConfig:
     segmenter: str = "depth"
     """"depth" (DepthSegmenter, no labels) or "label" (the simulator's label image)."""
     depth_segmenter: DepthSegmenterConfig = field(default_factory=DepthSegmenterConfig)
+    edge_source: str = "roi_mask"
+    """Image whose Canny edges are back-projected: "color" (the masked colour image, as in the
+    paper; needs rgbd.render_color = true), "mask" (the segmentation mask: the object's outline)
+    or "roi_mask" (the mask of the object's pixels inside the ROI: the outline of the object's
+    part in the ROI). See the module docstring."""
     canny_low: float = 50.0
     canny_high: float = 150.0
-    """cv2.Canny hysteresis thresholds on the grey masked image."""
+    """cv2.Canny hysteresis thresholds on the grey masked image (any thresholds in (0, 255]
+    find a mask's outline)."""
     edge_dilate_px: int = 3
     """Edges are kept within the mask dilated by this many pixels (see `edge_pixels`)."""
 
@@ -68,6 +85,9 @@ class RgbdDescriptorConfig:
             raise ValueError(f"rgbd_descriptor.segmenter must be one of {SEGMENTERS}, got "
                              f"{self.segmenter!r}")
         self.depth_segmenter.validate()
+        if self.edge_source not in EDGE_SOURCES:
+            raise ValueError(f"rgbd_descriptor.edge_source must be one of {EDGE_SOURCES}, got "
+                             f"{self.edge_source!r}")
         for name in ("canny_low", "canny_high"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
@@ -81,26 +101,72 @@ class RgbdDescriptorConfig:
         return self
 
 
+def _window(mask: np.ndarray, pad: int):
+    """(rows, cols) slices of the bounding box of `mask`'s pixels grown by `pad`, or None."""
+    import cv2  # imported on use: it adds ~0.1 s to the import of the package
+
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0:
+        return None
+    height, width = mask.shape
+    return (slice(max(y - pad, 0), min(y + h + pad, height)),
+            slice(max(x - pad, 0), min(x + w + pad, width)))
+
+
 def rgbd_edge_points(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
                      X_RC, low: float = 50.0, high: float = 150.0,
                      dilate_px: int = 3) -> np.ndarray:
     """(N, 3) base-frame points (m) of the Canny edges of the masked object.
 
-    The mask is eroded by one pixel before masking so that the silhouette's edge pixels fall on
-    the object (where the depth is the object's), and only edge pixels inside the mask are
-    back-projected. `K` uses pixel-index coordinates (`rendering.pixel_intrinsics`); `X_RC` is
-    the optical frame's pose in R.
+    `color` is the image whose edges are taken: (H, W, 3|4) RGB(A) or (H, W) grey (for the
+    "mask" edge sources, the mask itself as 0 / 255). The mask is eroded by one pixel before
+    masking so that the silhouette's edge pixels fall on the object (where the depth is the
+    object's), and only edge pixels inside the mask are back-projected. `K` uses pixel-index
+    coordinates (`rendering.pixel_intrinsics`); `X_RC` is the optical frame's pose in R. The
+    work is done in the mask's bounding box (the result is the full image's).
     """
     import cv2
 
-    mask = np.asarray(mask, dtype=bool)
-    if not mask.any():
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    window = _window(mask, dilate_px + 2)  # Canny's 3 x 3 stencils then see only zeros beyond
+    if window is None:
         return np.empty((0, 3))
-    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    uv = edge_pixels(color, inner if inner.any() else mask, low, high, dilate_px)
+    sub = mask[window]
+    inner = cv2.erode(sub.view(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    uv = edge_pixels(np.asarray(color)[window], inner if inner.any() else sub, low, high,
+                     dilate_px)
     if len(uv):
-        uv = uv[mask[uv[:, 1], uv[:, 0]]]
+        uv = uv[sub[uv[:, 1], uv[:, 0]]]
+        uv += [window[1].start, window[0].start]
     return transform_points(X_RC, backproject(depth, uv, K))
+
+
+def roi_pixels(mask: np.ndarray, depth: np.ndarray, rays_R: np.ndarray, origin_R,
+               roi: DescriptorConfig) -> np.ndarray:
+    """(H, W) bool: the pixels of `mask` whose back-projection origin_R + depth · ray lies
+    strictly inside the ROI box (pixels without depth never do). `rays_R` (H, W, 3) are the
+    pixel rays in R scaled to unit optical-axis depth (`CameraModel.rays_R`)."""
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    out = np.zeros(mask.shape, dtype=bool)
+    window = _window(mask, 0)
+    if window is None:
+        return out
+    z = np.asarray(depth)[window]
+    rays = rays_R[window]
+    inside = mask[window] & (z > 0)
+    with np.errstate(invalid="ignore"):
+        for axis, lo, hi in ((0, roi.x_min, roi.x_max), (1, roi.y_min, roi.y_max),
+                             (2, roi.z_min, roi.z_max)):
+            c = z * rays[..., axis]
+            c += np.float32(origin_R[axis])  # NaN / inf depths fail both comparisons
+            inside &= c > lo
+            inside &= c < hi
+    out[window] = inside
+    return out
+
+
+def _edge_image(source: str, color, mask: np.ndarray):
+    return color if source == "color" else mask.view(np.uint8) * np.uint8(255)
 
 
 def _single_channel(image) -> np.ndarray:
@@ -139,7 +205,7 @@ class RgbdDescriptor(LeafSystem):
     """The RGB-D path: segment, edges, back-project -> S norms, sampled every `period` seconds.
 
     Input ports:
-      color_image: ImageRgba8U.
+      color_image: ImageRgba8U (only needed by edge_source "color"; may stay unconnected).
       depth_image: ImageDepth32F, depth along the optical axis (m).
       label_image: ImageLabel16I (only needed by the "label" segmenter; may stay unconnected).
     Output ports (state):
@@ -172,6 +238,9 @@ class RgbdDescriptor(LeafSystem):
                 segmenter = DepthSegmenter(config.depth_segmenter)
         segmenter.reset(camera, descriptor, exclude_boxes)
         w, h = camera.width, camera.height
+        self._rays = (camera.rays_R().astype(np.float32) if config.edge_source == "roi_mask"
+                      else None)
+        self._origin = camera.X_RC_matrix()[:3, 3].copy()
         self.color_image_input = self.DeclareAbstractInputPort("color_image",
                                                                Value(ImageRgba8U(w, h)))
         self.depth_image_input = self.DeclareAbstractInputPort("depth_image",
@@ -189,19 +258,27 @@ class RgbdDescriptor(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
 
     def _update(self, context, state):
-        color = np.asarray(self.color_image_input.Eval(context).data)
+        cfg = self._config
         depth = _single_channel(self.depth_image_input.Eval(context))
+        color = (np.asarray(self.color_image_input.Eval(context).data)
+                 if self.color_image_input.HasValue(context) else None)
         label = (_single_channel(self.label_image_input.Eval(context))
                  if self.label_image_input.HasValue(context) else None)
-        segmenter = state.get_mutable_abstract_state(self._segmenter_state).get_mutable_value()
-        if color.shape[:2] != depth.shape or depth.shape != (self._camera.height,
-                                                             self._camera.width):
+        shape = (self._camera.height, self._camera.width)
+        if depth.shape != shape or (color is not None and color.shape[:2] != shape):
             raise ValueError(f"RgbdDescriptor expects {self._camera.width} x "
-                             f"{self._camera.height} images, got colour {color.shape} and depth "
-                             f"{depth.shape}")
+                             f"{self._camera.height} images, got depth {depth.shape}"
+                             + ("" if color is None else f" and colour {color.shape}"))
+        if cfg.edge_source == "color" and color is None:
+            raise ValueError("rgbd_descriptor.edge_source 'color' needs the colour image: "
+                             "connect color_image (rgbd.render_color = true)")
+        segmenter = state.get_mutable_abstract_state(self._segmenter_state).get_mutable_value()
         mask = segmenter.segment(color, depth, label)
-        cfg = self._config
-        points = rgbd_edge_points(color, depth, mask, self._camera.K, self._camera.X_RC,
+        edge_mask = mask
+        if cfg.edge_source == "roi_mask":
+            edge_mask = roi_pixels(mask, depth, self._rays, self._origin, self._descriptor)
+        points = rgbd_edge_points(_edge_image(cfg.edge_source, color, edge_mask), depth,
+                                  edge_mask, self._camera.K, self._camera.X_RC,
                                   cfg.canny_low, cfg.canny_high, cfg.edge_dilate_px)
         state.get_mutable_discrete_state().set_value(
             self._descriptor_state, edge_descriptor(points, self._descriptor))

@@ -33,6 +33,7 @@ self-filter on the real robot would; see `drake_push.sensing.rendering.robot_box
 
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import Value
@@ -53,6 +54,7 @@ from drake_push.sensing.descriptor import DescriptorConfig
 from drake_push.sensing.rendering import (
     RENDER_PIXEL_OFFSET,
     RENDERER_NAME,
+    RayBoxIntervals,
     add_renderer,
     base_frame_pose,
     points_in_boxes,
@@ -155,7 +157,12 @@ class LidarConfig:
     coverage: DescriptorConfig = field(default_factory=DescriptorConfig)
     """Box in R whose beams are emulated (its x/y/z bounds; the cell sizes are unused)."""
     pixel_pitch_deg: float = 0.5
-    """Angular size of a render pixel at the image centre (deg)."""
+    """Angular width of a render pixel at the image centre (deg), across the beam columns
+    (which are 360 / columns = 0.35° apart at 1024 columns)."""
+    vertical_pitch_deg: Optional[float] = None
+    """Angular height of a render pixel at the image centre (deg), along the beam elevations
+    (≈ 2.8-3.0° apart); None gives `pixel_pitch_deg`. Coarser rows cost less to render, but a
+    beam near a silhouette falls back to its nearest pixel's ray, up to half a pixel away."""
     max_sector_deg: float = 70.0
     """Widest azimuth span that one camera covers (deg); fewer cameras cost less."""
     interpolation: str = "bilinear"
@@ -165,11 +172,22 @@ class LidarConfig:
     self_filter_margin: float = 0.005
     """Growth of the robot's boxes for the self-filter (m)."""
 
+    @property
+    def effective_vertical_pitch_deg(self) -> float:
+        """`vertical_pitch_deg`, or `pixel_pitch_deg` when it is None."""
+        return (self.pixel_pitch_deg if self.vertical_pitch_deg is None
+                else self.vertical_pitch_deg)
+
     def validate(self) -> "LidarConfig":
         for name in ("period", "offset", "min_range", "max_range", "range_noise",
                      "dropout_probability", "pixel_pitch_deg", "max_sector_deg",
                      "self_filter_margin"):
             _finite(f"lidar.{name}", getattr(self, name))
+        if self.vertical_pitch_deg is not None:
+            _finite("lidar.vertical_pitch_deg", self.vertical_pitch_deg)
+            _check(0.05 <= self.vertical_pitch_deg <= 5,
+                   f"lidar.vertical_pitch_deg must be in [0.05, 5] deg or null, got "
+                   f"{self.vertical_pitch_deg}")
         _check(self.period > 0, f"lidar.period must be > 0 s, got {self.period}")
         _check(self.offset >= 0, f"lidar.offset must be >= 0 s, got {self.offset}")
         self.mount.validate("lidar.mount")
@@ -245,12 +263,13 @@ class LidarCamera:
     X_LC: RigidTransform
     width: int
     height: int
-    focal: float
+    focal_x: float
+    focal_y: float
     cx: float
     cy: float
 
     def info(self) -> CameraInfo:
-        return CameraInfo(self.width, self.height, self.focal, self.focal, self.cx, self.cy)
+        return CameraInfo(self.width, self.height, self.focal_x, self.focal_y, self.cx, self.cy)
 
 
 def _camera_rotation(axis: np.ndarray) -> RotationMatrix:
@@ -263,12 +282,16 @@ def _camera_rotation(axis: np.ndarray) -> RotationMatrix:
 
 
 def fit_cameras(dirs_L: np.ndarray, pixel_pitch_deg: float, max_sector_deg: float,
-                margin_px: int = 3) -> tuple[list[LidarCamera], np.ndarray]:
+                margin_px: int = 3, vertical_pitch_deg: float | None = None
+                ) -> tuple[list[LidarCamera], np.ndarray]:
     """Cameras whose images contain every beam of `dirs_L` (N, 3), and (N,) the camera of each.
 
     The beams are split into ceil(azimuth span / max_sector_deg) equal azimuth sectors; each
     sector's camera looks along the mean of its beams and its image is the bounding box of their
-    projections plus `margin_px`, at `pixel_pitch_deg` per pixel at the image centre.
+    projections plus `margin_px` (grown to the largest camera's size, so that all images have
+    one size), at `pixel_pitch_deg` per pixel column and `vertical_pitch_deg` (default: the
+    same) per pixel row at the image centre. Image rows run along the beam elevations (the
+    camera's x axis is horizontal in L).
     """
     if len(dirs_L) == 0:
         raise ValueError("no LiDAR beam passes through the coverage box: check lidar.mount "
@@ -280,7 +303,8 @@ def fit_cameras(dirs_L: np.ndarray, pixel_pitch_deg: float, max_sector_deg: floa
     lo, hi = az.min(), az.max()
     count = max(1, math.ceil((hi - lo) / math.radians(max_sector_deg) - 1e-9))
     sector = np.minimum(((az - lo) / max(hi - lo, 1e-12) * count).astype(int), count - 1)
-    focal = 1.0 / math.tan(math.radians(pixel_pitch_deg))
+    fx = 1.0 / math.tan(math.radians(pixel_pitch_deg))
+    fy = 1.0 / math.tan(math.radians(vertical_pitch_deg or pixel_pitch_deg))
     cameras = []
     owner = np.empty(len(dirs_L), dtype=int)
     for k in range(count):
@@ -294,13 +318,21 @@ def fit_cameras(dirs_L: np.ndarray, pixel_pitch_deg: float, max_sector_deg: floa
                 f"a LiDAR camera sector spans more than 150 deg; lower lidar.max_sector_deg "
                 f"(now {max_sector_deg}) or narrow lidar.coverage")
         u, v = d_C[:, 0] / d_C[:, 2], d_C[:, 1] / d_C[:, 2]
-        cx = margin_px - u.min() * focal
-        cy = margin_px - v.min() * focal
-        width = int(math.ceil((u.max() - u.min()) * focal)) + 2 * margin_px + 1
-        height = int(math.ceil((v.max() - v.min()) * focal)) + 2 * margin_px + 1
+        cx = margin_px - u.min() * fx
+        cy = margin_px - v.min() * fy
+        width = int(math.ceil((u.max() - u.min()) * fx)) + 2 * margin_px + 1
+        height = int(math.ceil((v.max() - v.min()) * fy)) + 2 * margin_px + 1
         owner[members] = len(cameras)
-        cameras.append(LidarCamera(RigidTransform(R_LC, np.zeros(3)), width, height, focal,
+        cameras.append(LidarCamera(RigidTransform(R_LC, np.zeros(3)), width, height, fx, fy,
                                    cx, cy))
+    # One image size for all cameras (the extra pixels split between the two sides): the
+    # renderer then never resizes its window between the cameras of a frame (~0.1 ms each).
+    width = max(cam.width for cam in cameras)
+    height = max(cam.height for cam in cameras)
+    for cam in cameras:
+        cam.cx += (width - cam.width) // 2
+        cam.cy += (height - cam.height) // 2
+        cam.width, cam.height = width, height
     return cameras, owner
 
 
@@ -344,8 +376,8 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
         # Continuous pixel-index coordinates: RenderEngineVtk draws pixel (i, j) along the ray
         # through (i + RENDER_PIXEL_OFFSET, j + RENDER_PIXEL_OFFSET) of the camera's K.
         cx, cy = cam.cx - RENDER_PIXEL_OFFSET, cam.cy - RENDER_PIXEL_OFFSET
-        u = cx + cam.focal * d_C[:, 0] / d_C[:, 2]
-        v = cy + cam.focal * d_C[:, 1] / d_C[:, 2]
+        u = cx + cam.focal_x * d_C[:, 0] / d_C[:, 2]
+        v = cy + cam.focal_y * d_C[:, 1] / d_C[:, 2]
         beam_scale[members] = 1.0 / d_C[:, 2]
         i0 = np.clip(np.floor(u).astype(np.intp), 1, cam.width - 3)
         j0 = np.clip(np.floor(v).astype(np.intp), 1, cam.height - 3)
@@ -359,7 +391,7 @@ def build_lookup(dirs_L: np.ndarray, cameras: list[LidarCamera], owner: np.ndarr
         i = np.clip(np.rint(u).astype(np.intp), 0, cam.width - 1)
         j = np.clip(np.rint(v).astype(np.intp), 0, cam.height - 1)
         pixel_index[members] = start + j * cam.width + i
-        ray_C = np.column_stack([(i - cx) / cam.focal, (j - cy) / cam.focal,
+        ray_C = np.column_stack([(i - cx) / cam.focal_x, (j - cy) / cam.focal_y,
                                  np.ones(len(i))])
         pixel_scale[members] = np.linalg.norm(ray_C, axis=1)
         pixel_dir_L[members] = (ray_C / pixel_scale[members][:, None]) @ R_LC.T
@@ -376,27 +408,34 @@ def sample_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
                   ) -> tuple[np.ndarray, np.ndarray]:
     """(N,) ranges (m; inf where there is no return) and (N, 3) directions in R of the beams,
     from the concatenated flattened depth renders (m; 0 or inf where there is nothing)."""
+    ranges, smooth = _sample(depth_flat, lookup, interpolation)
+    return ranges, np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir)
+
+
+def _sample(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) ranges and (N,) bool: which beams were interpolated (their return lies along the
+    beam; the others' along their nearest pixel's ray)."""
     near = depth_flat[lookup.pixel_index]
     with np.errstate(invalid="ignore"):
         ranges = np.where((near > 0) & (near < np.inf), near * lookup.pixel_scale, np.inf)
     if interpolation != "bilinear":
-        return ranges, lookup.pixel_dir
+        return ranges, np.zeros(len(ranges), dtype=bool)
     # One smooth surface around the beam: the inverse depth, which is affine in the pixel
     # coordinates on a plane, has (almost) no second difference along the two rows and two
     # columns of four pixels through the beam's 2 x 2 block. There 1/depth is interpolated
-    # bilinearly (exact on planes, however oblique).
+    # bilinearly (exact on planes, however oblique). A pixel without depth (0: inverse inf;
+    # inf: inverse 0, excluded by level > 0 in the block and else making the second
+    # difference inf or NaN) is never smooth.
     with np.errstate(divide="ignore", invalid="ignore"):
         inverse = 1.0 / depth_flat[lookup.line_index]
         curvature = np.abs(inverse[:, :-2] - 2.0 * inverse[:, 1:-1] + inverse[:, 2:])
         level = inverse[:, 1:3].min(axis=(0, 1))
-        smooth = (np.isfinite(inverse).all(axis=(0, 1)) & (level > 0)
-                  & (curvature.max(axis=(0, 1)) <= SMOOTH_TOLERANCE * level))
+        smooth = (level > 0) & (curvature.max(axis=(0, 1)) <= SMOOTH_TOLERANCE * level)
         w = lookup.corner_weight
         blended = lookup.beam_scale / (w[0] * inverse[0, 1] + w[1] * inverse[0, 2]
                                        + w[2] * inverse[1, 1] + w[3] * inverse[1, 2])
-    ranges = np.where(smooth, blended, ranges)
-    dirs = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir)
-    return ranges, dirs
+    return np.where(smooth, blended, ranges), smooth
 
 
 def lidar_points(ranges: np.ndarray, dirs: np.ndarray, origin: np.ndarray, min_range: float,
@@ -480,7 +519,8 @@ class Lidar(LeafSystem):
         # Indices (elevation-major, into the B x C beam grid) of the emulated beams.
         self.beam_indices = np.flatnonzero(through)
         self.cameras, owner = fit_cameras(dirs_L[through], config.pixel_pitch_deg,
-                                          config.max_sector_deg)
+                                          config.max_sector_deg,
+                                          vertical_pitch_deg=config.vertical_pitch_deg)
         self.lookup = build_lookup(dirs_L[through], self.cameras, owner, self.X_RL)
         self._X_PC = [X_ML.multiply(cam.X_LC) for cam in self.cameras]
         self._depth_cameras = [
@@ -492,6 +532,15 @@ class Lidar(LeafSystem):
         self._self_filter_boxes = (np.asarray(self_filter_boxes, float).reshape(-1, 2, 3)
                                    if config.self_filter and self_filter_boxes is not None
                                    else None)
+        # The robot is rigid with the LiDAR: each beam (and each nearest-pixel ray) crosses the
+        # robot's boxes at fixed distances, so the self-filter compares ranges with those.
+        self._own_beam = self._own_pixel = None
+        if self._self_filter_boxes is not None and len(self._self_filter_boxes):
+            lookup = self.lookup
+            self._own_beam = RayBoxIntervals.build(lookup.origin, lookup.beam_dir,
+                                                   self._self_filter_boxes)
+            self._own_pixel = RayBoxIntervals.build(lookup.origin, lookup.pixel_dir,
+                                                    self._self_filter_boxes)
 
         self.query_object_input = self.DeclareAbstractInputPort(
             "query_object", Value(QueryObject()))
@@ -512,15 +561,30 @@ class Lidar(LeafSystem):
 
     def scan(self, query_object: QueryObject, rng: np.random.Generator | None = None
              ) -> np.ndarray:
-        """(N, 3) returns in R (m) of one frame; noise drawn from `rng` (none if None)."""
+        """(N, 3) returns in R (m) of one frame; noise drawn from `rng` (none if None).
+
+        The same returns as `lidar_points(*sample_ranges(...), ...)` with the robot's boxes,
+        with the self-filter done on precomputed distances along each ray."""
+        cfg, lookup = self._config, self.lookup
         depths = self.render_depths(query_object)
-        flat = np.concatenate([d.ravel() for d in depths])
-        ranges, dirs = sample_ranges(flat, self.lookup, self._config.interpolation)
-        noise = None
-        if rng is not None and self._config.range_noise > 0:
-            noise = rng.normal(0.0, self._config.range_noise, ranges.shape)
-        return lidar_points(ranges, dirs, self.lookup.origin, self._config.min_range,
-                            self._config.max_range, noise, self._self_filter_boxes)
+        flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
+            [d.ravel() for d in depths])
+        ranges, smooth = _sample(flat, lookup, cfg.interpolation)
+        keep = np.isfinite(ranges)
+        for own, use in ((self._own_beam, smooth), (self._own_pixel, ~smooth)):
+            if own is not None and own.index.size:
+                hit = own.index[own.contains(ranges[own.index]) & use[own.index]]
+                keep[hit] = False
+        if rng is not None and cfg.range_noise > 0:
+            ranges = ranges + rng.normal(0.0, cfg.range_noise, ranges.shape)
+        with np.errstate(invalid="ignore"):
+            keep &= ranges >= cfg.min_range
+            keep &= ranges <= cfg.max_range
+        k = np.flatnonzero(keep)
+        points = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir).take(k, axis=0)
+        points *= ranges.take(k)[:, None]
+        points += lookup.origin
+        return points
 
     def frame_generator(self, frame: int) -> np.random.Generator:
         """The noise and dropout generator of frame `frame` (a function of `seed` and `frame`

@@ -169,6 +169,72 @@ def points_in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return inside
 
 
+def merge_intervals(t_in: np.ndarray, t_out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the union of the intervals [t_in[:, k], t_out[:, k]] (absent where t_in is inf;
+    every row has at least one) as (P, J) disjoint intervals, J as small as the rows allow
+    (unused slots are [inf, -inf], which contain nothing)."""
+    order = np.argsort(t_in, axis=1)
+    t_in = np.take_along_axis(t_in, order, axis=1)
+    t_out = np.take_along_axis(t_out, order, axis=1)
+    rows = np.arange(len(t_in))
+    lo = np.full(t_in.shape, np.inf)
+    hi = np.full(t_in.shape, -np.inf)
+    lo[:, 0], hi[:, 0] = t_in[:, 0], t_out[:, 0]
+    slot = np.zeros(len(t_in), dtype=int)  # the interval being extended, per row
+    for k in range(1, t_in.shape[1]):
+        a, b = t_in[:, k], t_out[:, k]
+        present = np.isfinite(a)
+        joins = present & (a <= hi[rows, slot])
+        r, j = rows[joins], slot[joins]
+        hi[r, j] = np.maximum(hi[r, j], b[joins])
+        starts = present & ~joins
+        slot[starts] += 1
+        lo[rows[starts], slot[starts]] = a[starts]
+        hi[rows[starts], slot[starts]] = b[starts]
+    used = int(slot.max()) + 1 if len(slot) else 1
+    return lo[:, :used], hi[:, :used]
+
+
+@dataclass
+class RayBoxIntervals:
+    """Where fixed rays origin + t · dirs cross fixed boxes: for the rays `index` that meet any
+    box at t >= 0, the union of their [t_in, t_out] (t_in clamped at 0) as (P, J) `lo`, `hi`.
+    For sensors rigid with the robot, the robot's boxes then filter self-returns by distance
+    along the ray alone (`contains`)."""
+
+    index: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def build(cls, origin, dirs: np.ndarray, boxes: np.ndarray,
+              dtype=np.float64) -> "RayBoxIntervals":
+        origin = np.asarray(origin, dtype=float)
+        dirs = np.asarray(dirs, dtype=float).reshape(-1, 3)
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 2, 3)
+        t_in = np.full((len(dirs), len(boxes)), np.inf)
+        t_out = np.full((len(dirs), len(boxes)), -np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / dirs
+            for k, (lo, hi) in enumerate(boxes):
+                t1, t2 = (lo - origin) * inv, (hi - origin) * inv
+                near = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2)).max(axis=1)
+                far = np.where(np.isnan(t1), np.inf, np.maximum(t1, t2)).min(axis=1)
+                hit = far >= np.maximum(near, 0.0)
+                t_in[hit, k], t_out[hit, k] = np.maximum(near[hit], 0.0), far[hit]
+        index = np.flatnonzero(np.isfinite(t_in).any(axis=1))
+        if index.size:
+            lo, hi = merge_intervals(t_in[index], t_out[index])
+        else:
+            lo, hi = np.zeros((0, 1)), np.zeros((0, 1))
+        return cls(index, lo.astype(dtype), hi.astype(dtype))
+
+    def contains(self, t: np.ndarray) -> np.ndarray:
+        """(P,) bool: for the rays `index`, whether the distances t (P,) lie in a box."""
+        t = t[:, None]
+        return ((t >= self.lo) & (t <= self.hi)).any(axis=1)
+
+
 # ---------------------------------------------------------------------------------------------
 # Analytic ray casting: the reference that the depth renders are checked against.
 

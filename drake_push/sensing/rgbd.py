@@ -1,22 +1,37 @@
 """The Intel RealSense D435i RGB-D camera, rendered by RenderEngineVtk at 10 Hz.
 
 Colour, depth and label images share one pinhole model, the depth imager's, as the RealSense
-SDK gives when colour is aligned to depth (`rs2::align` to the depth stream); the real colour
-imager is narrower (69° x 42°), so a real aligned colour image has blank margins that the
-simulation renders instead. Modes: the 16:9 resolutions both streams offer. Intrinsics come
-from the published depth field of view, 87° x 58°: f_x = (W/2) / tan(87°/2),
-f_y = (H/2) / tan(58°/2) (223.4 and 216.5 px at 424 x 240; the 3 % difference is within the
-datasheet's ±3° tolerance).
+SDK gives when colour is aligned to depth (`rs2::align` to the depth stream): the aligned colour
+image takes the depth stream's resolution, so the modes are the depth stream's 16:9 modes
+(`D435I_MODES`). The real colour imager is narrower (69° x 42°), so a real aligned colour image
+has blank margins that the simulation renders instead. Intrinsics come from the published depth
+field of view, 87° x 58°: f_x = (W/2) / tan(87°/2), f_y = (H/2) / tan(58°/2) (223.4 and 216.5 px
+at 424 x 240; the 3 % difference is within the datasheet's ±3° tolerance).
 
-Default mode 424 x 240, the smallest mode both streams offer: on the CPU-only (Mesa llvmpipe)
-EGL renderer that headless machines have, RenderEngineVtk's colour pass costs ~50 ns per pixel
-even for an empty scene (~5 ms at 424 x 240, ~4x that at 848 x 480), and at 424 x 240 a pushed
-object still covers >20000 pixels, one pixel being ~4.5 mm at 1 m.
+Cost (CPU-only Mesa llvmpipe EGL renderer of headless machines, measured with
+`benchmarks/bench_sensors.py`): a render costs ~0.3 ms plus ~15 ns per pixel for depth or labels
+and ~60 ns per pixel for colour (424 x 240: depth 1.9 ms, colour 7 ms; 848 x 480: 5.8 and 25 ms).
+So only the depth image is rendered by default: the default RGB-D descriptor takes its edges
+from the segmentation mask (`RgbdDescriptorConfig.edge_source`), and the label image is ground
+truth for tests and logging. Turn `render_color` / `render_label` on when they are needed.
+
+Default mode 256 x 144, the smallest depth mode (90 fps). The paper's pipeline only needs the
+object's outline near the bumper, and this mode keeps it: a pixel is ~7 mm at 1 m, a pushed
+object still covers ~7000 pixels, the label-free mask keeps IoU >= 0.95 with the labels, and the
+RGB-D descriptor stays within ~1 cm of the LiDAR's on the test scenes, as at 424 x 240
+(`tests/test_descriptor_systems.py` checks 2 cm). It renders ~2.8x fewer pixels than 424 x 240,
+which with the segmentation and the noise brings a frame in a Diagram from ~6.8 ms to ~4 ms.
+What it costs is precision: f_x is 135 px, so the stereo noise below is 1.7x that at 424 x 240
+and 3.3x that at 848 x 480 (Intel recommends 848 x 480 and decimating on the host; the
+simulation renders the decimated size directly but keeps the noise of the mode it names).
+Use 424 x 240 (the smallest mode the colour stream also has natively) or larger for studies
+of the camera itself.
 
 Depth noise: the stereo RMS error model σ(z) = z² · s / (f_x · b) with subpixel accuracy
 s = 0.08 px and baseline b = 0.05 m (Intel's depth-quality note), Gaussian per pixel and frame;
-7 mm at 1 m for 424 x 240. Minimum depth (Min-Z) ≈ 0.28 m at 848 x 480, scaling with the image
-width (the disparity search range is fixed in pixels): 0.14 m at 424 x 240.
+7 mm at 1 m for 424 x 240 and 12 mm for 256 x 144 (f_x shrinks with the width, as Intel warns).
+Minimum depth (Min-Z) ≈ 0.28 m at 848 x 480, scaling with the image width (the disparity search
+range is fixed in pixels): 0.14 m at 424 x 240, 0.085 m at 256 x 144.
 Depth image conventions are Drake's: metres along the optical axis, 0 closer than the minimum,
 inf beyond the maximum or where nothing was rendered.
 
@@ -52,8 +67,10 @@ from drake_push.sensing.rendering import (
 )
 from drake_push.sim.world import World
 
-D435I_MODES = ((1280, 720), (848, 480), (640, 360), (424, 240))
-"""16:9 resolutions that the D435i's depth and colour streams both offer."""
+D435I_MODES = ((1280, 720), (848, 480), (640, 360), (480, 270), (424, 240), (256, 144))
+"""16:9 resolutions of the D435i's depth stream (256 x 144 at up to 90 fps only). Colour aligned
+to depth has the depth stream's size, so these are the modes of every image here; 1280 x 720,
+848 x 480, 640 x 360 and 424 x 240 are also native colour modes."""
 
 X_BC = RigidTransform(RotationMatrix(np.array([[0.0, 0.0, 1.0],
                                                [-1.0, 0.0, 0.0],
@@ -88,8 +105,10 @@ class RgbdCameraConfig:
     """Frame period (s): 10 Hz."""
     offset: float = 0.0
     """Time of the first frame (s)."""
-    width: int = 424
-    height: int = 240
+    width: int = 256
+    height: int = 144
+    """Image size (px): a D435i depth mode (`D435I_MODES`). The default is the smallest; see the
+    module docstring for why it suffices."""
     hfov_deg: float = 87.0
     vfov_deg: float = 58.0
     mount: SensorMount = field(default_factory=_default_camera_mount)
@@ -103,8 +122,13 @@ class RgbdCameraConfig:
     """Stereo matching subpixel RMS error (px)."""
     baseline: float = 0.05
     """Stereo baseline (m)."""
-    render_label: bool = True
-    """Also render the label image (ground-truth segmentation; costs one more render)."""
+    render_color: bool = False
+    """Render the colour image (`color_image` port). Off by default: the colour pass costs ~4x
+    the depth pass on a CPU renderer and the default RGB-D descriptor does not need it (only its
+    `edge_source` "color" does)."""
+    render_label: bool = False
+    """Render the label image (`label_image` port: ground-truth segmentation, one more render
+    costing about as much as the depth pass)."""
     seed: int = 0
     """Seed of the depth noise: frame k draws from numpy's default_rng((seed, k))."""
 
@@ -131,8 +155,9 @@ class RgbdCameraConfig:
             _check(value >= 0 if name == "depth_noise_scale" else value > 0,
                    f"rgbd.{name} must be {'>= 0' if name == 'depth_noise_scale' else '> 0'}, "
                    f"got {value}")
-        _check(isinstance(self.render_label, bool),
-               f"rgbd.render_label must be true or false, got {self.render_label!r}")
+        for name in ("render_color", "render_label"):
+            _check(isinstance(getattr(self, name), bool),
+                   f"rgbd.{name} must be true or false, got {getattr(self, name)!r}")
         _check(isinstance(self.seed, int) and self.seed >= 0,
                f"rgbd.seed must be a non-negative integer, got {self.seed!r}")
         return self
@@ -158,19 +183,30 @@ def depth_noise_sigma(depth: np.ndarray, focal_px: float, subpixel_rms: float = 
 
 def noisy_depth(depth: np.ndarray, focal_px: float, rng: np.random.Generator | None,
                 scale: float = 1.0, subpixel_rms: float = 0.08, baseline: float = 0.05,
-                min_depth: float = 0.0, max_depth: float = np.inf) -> np.ndarray:
+                min_depth: float = 0.0, max_depth: float = np.inf,
+                out: np.ndarray | None = None) -> np.ndarray:
     """(H, W) float32 depth (m) with the stereo noise added to the valid pixels, 0 where the
-    noisy depth is below `min_depth` and inf beyond `max_depth` or where there was no depth."""
+    noisy depth is below `min_depth` and inf beyond `max_depth` or where there was no depth
+    (0, inf or NaN in `depth`). `out` (float32, `depth`'s shape; may be `depth` itself) receives
+    the result instead of a new array."""
     depth = np.asarray(depth, dtype=np.float32)
     with np.errstate(invalid="ignore"):
-        valid = (depth > 0) & (depth < np.inf)
-    z = np.where(valid, depth, np.float32(0.0))
+        invalid = ~((depth > 0) & (depth < np.inf))
+    if out is None:
+        out = depth.copy()
+    elif out is not depth:
+        np.copyto(out, depth)
     if scale > 0 and rng is not None:
-        k = np.float32(scale * subpixel_rms / (focal_px * baseline))
-        z += (k * z * z) * rng.standard_normal(z.shape, dtype=np.float32)
-    out = np.where(valid, z, np.float32(np.inf))
-    out[valid & (z < min_depth)] = 0.0
-    out[z > max_depth] = np.inf
+        noise = rng.standard_normal(out.shape, dtype=np.float32)
+        noise *= np.float32(scale * subpixel_rms / (focal_px * baseline))
+        with np.errstate(invalid="ignore", over="ignore"):
+            noise *= out
+            noise *= out  # k z² n; NaN or inf on the invalid pixels, which are reset below
+            out += noise
+    out[invalid] = np.inf
+    with np.errstate(invalid="ignore"):
+        out[out < min_depth] = 0.0
+        out[out > max_depth] = np.inf
     return out
 
 
@@ -180,7 +216,7 @@ class RgbdCamera(LeafSystem):
     Input ports:
       query_object: the SceneGraph's QueryObject.
     Output ports (state, updated at the frame rate):
-      color_image: ImageRgba8U.
+      color_image: ImageRgba8U (only if render_color; else `color_image_output` is None).
       depth_image: ImageDepth32F, depth along the optical axis (m), with noise and Min-Z.
       label_image: ImageLabel16I, RenderLabel per pixel (body index; only if render_label).
 
@@ -207,10 +243,13 @@ class RgbdCamera(LeafSystem):
 
         self.query_object_input = self.DeclareAbstractInputPort(
             "query_object", Value(QueryObject()))
-        self._color_state = self.DeclareAbstractState(Value(ImageRgba8U(w, h)))
         self._depth_state = self.DeclareAbstractState(Value(ImageDepth32F(w, h)))
         self._frame_state = self.DeclareDiscreteState(1)  # frames taken so far
-        self.color_image_output = self.DeclareStateOutputPort("color_image", self._color_state)
+        self.color_image_output = None
+        if config.render_color:
+            self._color_state = self.DeclareAbstractState(Value(ImageRgba8U(w, h)))
+            self.color_image_output = self.DeclareStateOutputPort("color_image",
+                                                                  self._color_state)
         self.depth_image_output = self.DeclareStateOutputPort("depth_image", self._depth_state)
         self.label_image_output = None
         if config.render_label:
@@ -224,25 +263,26 @@ class RgbdCamera(LeafSystem):
         return self._config
 
     def render_images(self, query_object: QueryObject, rng: np.random.Generator | None = None):
-        """(ImageRgba8U, ImageDepth32F, ImageLabel16I or None) of one frame; the depth noise is
-        drawn from `rng` (noise-free if None)."""
+        """(ImageRgba8U or None, ImageDepth32F, ImageLabel16I or None) of one frame (colour and
+        label only if configured); the depth noise is drawn from `rng` (noise-free if None)."""
         cfg = self._config
         frame, X_PC = self._parent_frame_id, self._X_PC
-        color = query_object.RenderColorImage(self._color_camera, frame, X_PC)
+        color = (query_object.RenderColorImage(self._color_camera, frame, X_PC)
+                 if cfg.render_color else None)
         depth = query_object.RenderDepthImage(self._depth_camera, frame, X_PC)
-        depth.mutable_data[..., 0] = noisy_depth(
-            depth.data[..., 0], self.K[0, 0], rng,
-            cfg.depth_noise_scale if rng is not None else 0.0, cfg.subpixel_rms, cfg.baseline,
-            cfg.effective_min_depth, cfg.max_depth)
+        z = depth.mutable_data[..., 0]  # a writeable view: the noise is added in place
+        noisy_depth(z, self.K[0, 0], rng, cfg.depth_noise_scale if rng is not None else 0.0,
+                    cfg.subpixel_rms, cfg.baseline, cfg.effective_min_depth, cfg.max_depth,
+                    out=z)
         label = (query_object.RenderLabelImage(self._color_camera, frame, X_PC)
                  if cfg.render_label else None)
         return color, depth, label
 
     def render(self, query_object: QueryObject, rng: np.random.Generator | None = None):
-        """Like `render_images`, as arrays: colour (H, W, 4) uint8, depth (H, W) float32 (m),
-        label (H, W) int16 or None."""
+        """Like `render_images`, as arrays: colour (H, W, 4) uint8 or None, depth (H, W) float32
+        (m), label (H, W) int16 or None."""
         color, depth, label = self.render_images(query_object, rng)
-        return (np.array(color.data), np.array(depth.data)[..., 0],
+        return (None if color is None else np.array(color.data), np.array(depth.data)[..., 0],
                 None if label is None else np.array(label.data)[..., 0])
 
     def frame_generator(self, frame: int) -> np.random.Generator:
@@ -254,7 +294,8 @@ class RgbdCamera(LeafSystem):
         state.get_mutable_discrete_state(self._frame_state).SetAtIndex(0, frame + 1)
         color, depth, label = self.render_images(self.query_object_input.Eval(context),
                                                  self.frame_generator(frame))
-        state.get_mutable_abstract_state(self._color_state).set_value(color)
+        if color is not None:
+            state.get_mutable_abstract_state(self._color_state).set_value(color)
         state.get_mutable_abstract_state(self._depth_state).set_value(depth)
         if label is not None:
             state.get_mutable_abstract_state(self._label_state).set_value(label)

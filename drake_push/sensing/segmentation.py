@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from drake_push.sensing.descriptor import DescriptorConfig
+from drake_push.sensing.rendering import RayBoxIntervals
 from drake_push.sim.world import TOP_PLATE_HEIGHT
 
 
@@ -146,76 +147,117 @@ def ray_box_interval(origin: np.ndarray, rays: np.ndarray, lo, hi):
     return t_near, t_far
 
 
+def discontinuity_far_side(z: np.ndarray, edge_abs: float, edge_rel: float) -> np.ndarray:
+    """(H, W) bool: the far pixel of every depth discontinuity of `z` (float32, inf where there
+    is nothing): 4-neighbours a > b with a - b > edge_abs + edge_rel · b."""
+    # a - b > abs + rel·b  <=>  a > abs + (1 + rel)·b; with b = inf nothing is farther, so a
+    # pair of empty pixels is never a discontinuity.
+    limit = z * np.float32(1.0 + edge_rel)
+    limit += np.float32(edge_abs)
+    far = np.zeros(z.shape, dtype=bool)
+    np.greater(z[:, :-1], limit[:, 1:], out=far[:, :-1])
+    far[:, 1:] |= z[:, 1:] > limit[:, :-1]
+    far[:-1, :] |= z[:-1, :] > limit[1:, :]
+    far[1:, :] |= z[1:, :] > limit[:-1, :]
+    return far
+
+
 def surface_components(depth: np.ndarray, keep: np.ndarray, edge_abs: float, edge_rel: float):
     """(count, labels (H, W) int32, stats, centroids) of cv2.connectedComponentsWithStats on the
     `keep` pixels after removing the far pixel of every depth discontinuity (4-neighbours whose
     depths differ by more than edge_abs + edge_rel · the nearer depth). Label 0 = not kept."""
     import cv2
 
-    z = np.where(keep, depth, np.inf).astype(np.float32)
-    far = np.zeros(z.shape, dtype=bool)
+    return cv2.connectedComponentsWithStats(_surfaces(depth, keep, edge_abs, edge_rel),
+                                            connectivity=4)
 
-    def mark(a, b, far_a, far_b):
-        with np.errstate(invalid="ignore"):
-            near = np.minimum(a, b)
-            jump = (np.abs(a - b) > edge_abs + edge_rel * near) & np.isfinite(near)
-        far_a |= jump & (a > b)
-        far_b |= jump & (b > a)
 
-    mark(z[:, :-1], z[:, 1:], far[:, :-1], far[:, 1:])
-    mark(z[:-1, :], z[1:, :], far[:-1, :], far[1:, :])
-    return cv2.connectedComponentsWithStats((keep & ~far).astype(np.uint8), connectivity=4)
+def _surfaces(depth, keep, edge_abs, edge_rel) -> np.ndarray:
+    z = np.where(keep, depth, np.float32(np.inf)).astype(np.float32, copy=False)
+    return (keep & ~discontinuity_far_side(z, edge_abs, edge_rel)).view(np.uint8)
 
 
 def regrow(mask: np.ndarray, depth: np.ndarray, keep: np.ndarray, edge_abs: float,
            edge_rel: float) -> np.ndarray:
     """`mask` grown by one pixel into `keep` pixels whose depth continues the mask's (within the
-    discontinuity threshold of the mean depth of their masked 4-neighbours)."""
+    discontinuity threshold of the mean depth of their masked 4-neighbours). Only the ring of
+    pixels 4-adjacent to the mask is examined."""
     import cv2
 
-    m = mask.astype(np.float32)
-    z = np.where(mask, depth, 0).astype(np.float32)
-    cross = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], np.float32)
-    count = cv2.filter2D(m, -1, cross, borderType=cv2.BORDER_CONSTANT)
-    total = cv2.filter2D(z, -1, cross, borderType=cv2.BORDER_CONSTANT)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = total / count
-        grow = keep & ~mask & (count > 0) & (np.abs(depth - mean) <= edge_abs + edge_rel * mean)
-    return mask | grow
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    out = mask.copy()
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0:
+        return out
+    # The mask's bounding box grown by 1 (the ring) and, around it, 1 more of zero padding.
+    height, width = mask.shape
+    r0, r1 = max(y - 1, 0), min(y + h + 1, height)
+    c0, c1 = max(x - 1, 0), min(x + w + 1, width)
+    m = np.zeros((r1 - r0 + 2, c1 - c0 + 2), dtype=bool)
+    m[1:-1, 1:-1] = mask[r0:r1, c0:c1]
+    z = np.zeros(m.shape, dtype=np.float32)
+    z[1:-1, 1:-1] = np.where(m[1:-1, 1:-1], np.asarray(depth, np.float32)[r0:r1, c0:c1], 0)
+    cross = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], np.uint8)
+    ring = (cv2.dilate(m.view(np.uint8), cross) > 0) & ~m
+    ring[1:-1, 1:-1] &= keep[r0:r1, c0:c1]
+    ring[0, :] = ring[-1, :] = False
+    ring[:, 0] = ring[:, -1] = False
+    v, u = np.nonzero(ring)
+    if not len(v):
+        return out
+    count = np.zeros(len(v), dtype=np.float32)
+    total = np.zeros(len(v), dtype=np.float32)
+    for dv, du in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        count += m[v + dv, u + du]
+        total += z[v + dv, u + du]
+    mean = total / count  # count >= 1 on the ring
+    d = np.asarray(depth, np.float32)[v - 1 + r0, u - 1 + c0]
+    with np.errstate(invalid="ignore"):
+        grow = np.abs(d - mean) <= edge_abs + edge_rel * mean
+    out[v[grow] - 1 + r0, u[grow] - 1 + c0] = True
+    return out
 
 
 class DepthSegmenter(Segmenter):
-    """Label-free segmentation of the pushed object from depth (see the module docstring)."""
+    """Label-free segmentation of the pushed object from depth (see the module docstring).
+
+    Cost per frame (tracking): a handful of whole-image array passes (floor and robot removal,
+    depth discontinuities), one cv2.connectedComponents and a bincount over the previous mask;
+    the per-component statistics are only computed when the track is lost. Everything that
+    depends on the camera alone (pixel rays, the floor's depth per pixel, the robot's depth
+    intervals per pixel) is computed once in `reset`.
+    """
 
     def __init__(self, config: DepthSegmenterConfig | None = None):
         self.config = (config or DepthSegmenterConfig()).validate()
         self._camera = None
         self._previous = None
-        self._centroid = None
 
     def reset(self, camera: CameraModel, roi: DescriptorConfig | None = None,
               exclude_boxes: np.ndarray | None = None) -> None:
+        cfg = self.config
         self._camera = camera
         self._rays = camera.rays_R().astype(np.float32)
         self._origin = camera.X_RC_matrix()[:3, 3].astype(np.float32)
         self._roi = roi or DescriptorConfig()
         self._previous = None
-        self._centroid = None
+        # A pixel is kept where 0 < depth <= max_depth and its point is more than floor_margin
+        # above the floor: origin_z + depth * ray_z > floor + margin. With the camera above
+        # that height (rise < 0) this is, per pixel, depth < rise / ray_z for rays pointing
+        # down (and always true otherwise): one strict upper limit per pixel.
+        ray_z = self._rays[..., 2].astype(float)
+        rise = cfg.floor_height + cfg.floor_margin - float(self._origin[2])
+        self._floor_by_height = rise >= 0  # a camera at or below the floor band: test heights
+        with np.errstate(divide="ignore", invalid="ignore"):
+            floor_depth = np.where((ray_z < 0) & (rise < 0), rise / ray_z, np.inf)
+        limit = np.minimum(floor_depth, np.nextafter(cfg.max_depth, np.inf))
+        self._depth_limit = limit.astype(np.float32)
         # The robot is rigid with the camera, so each pixel ray crosses the robot's boxes at
-        # fixed depths: keep, per pixel that meets a box, the depth interval of each box.
+        # fixed depths: keep, per pixel that meets a box, the union of the boxes' intervals.
         boxes = np.zeros((0, 2, 3)) if exclude_boxes is None else np.asarray(exclude_boxes, float)
-        boxes = boxes.reshape(-1, 2, 3) + self.config.robot_margin * np.array([-1.0, 1.0])[:, None]
-        rays = self._rays.reshape(-1, 3).astype(float)
-        t_in = np.full((len(rays), len(boxes)), np.inf)
-        t_out = np.full((len(rays), len(boxes)), -np.inf)
-        for k, (lo, hi) in enumerate(boxes):
-            near, far = ray_box_interval(self._origin.astype(float), rays, lo, hi)
-            hit = far >= np.maximum(near, 0.0)
-            t_in[hit, k], t_out[hit, k] = np.maximum(near[hit], 0.0), far[hit]
-        crossing = np.flatnonzero(np.isfinite(t_in).any(axis=1))
-        self._robot_pixels = crossing
-        self._robot_t_in = t_in[crossing].astype(np.float32)
-        self._robot_t_out = t_out[crossing].astype(np.float32)
+        boxes = boxes.reshape(-1, 2, 3) + cfg.robot_margin * np.array([-1.0, 1.0])[:, None]
+        self._robot = RayBoxIntervals.build(self._origin, self._rays.reshape(-1, 3), boxes,
+                                            np.float32)
 
     @property
     def tracking(self) -> bool:
@@ -227,19 +269,20 @@ class DepthSegmenter(Segmenter):
         # geometry, which reset() replaces but nothing mutates; only the track is copied.
         clone = copy.copy(self)
         clone._previous = None if self._previous is None else self._previous.copy()
-        clone._centroid = None if self._centroid is None else self._centroid.copy()
         return clone
 
     def _kept_pixels(self, depth: np.ndarray) -> np.ndarray:
         cfg = self.config
         with np.errstate(invalid="ignore"):
-            valid = (depth > 0) & (depth <= cfg.max_depth)
-            height = self._origin[2] + depth * self._rays[..., 2]
-            keep = valid & (height > cfg.floor_height + cfg.floor_margin)
-        if self._robot_pixels.size:
-            d = depth.ravel()[self._robot_pixels][:, None]
-            own = ((d >= self._robot_t_in) & (d <= self._robot_t_out)).any(axis=1)
-            keep.ravel()[self._robot_pixels[own]] = False
+            keep = depth > 0
+            keep &= depth < self._depth_limit  # NaN and inf fail
+            if self._floor_by_height:
+                keep &= (self._origin[2] + depth * self._rays[..., 2]
+                         > cfg.floor_height + cfg.floor_margin)
+        robot = self._robot
+        if robot.index.size:
+            own = robot.contains(depth.ravel()[robot.index])
+            keep.ravel()[robot.index[own]] = False
         return keep
 
     def _seed(self, labels, stats, depth, count) -> int:
@@ -266,6 +309,14 @@ class DepthSegmenter(Segmenter):
         votes[~candidate] = 0
         return int(votes.argmax()) if votes.max() > 0 else 0
 
+    def _overlap(self, labels, count) -> int:
+        """The component that overlaps the previous mask most, if it overlaps by at least
+        min_pixels (so it is not too small to be the object); else 0."""
+        overlap = np.bincount(labels[self._previous], minlength=count)
+        overlap[0] = 0
+        k = int(overlap.argmax())
+        return k if overlap[k] >= self.config.min_pixels else 0
+
     def _track(self, labels, stats, centroids, count) -> int:
         overlap = np.bincount(labels[self._previous], minlength=count)
         overlap[0] = 0
@@ -273,7 +324,8 @@ class DepthSegmenter(Segmenter):
         overlap[small] = 0
         if overlap.max() > 0:
             return int(overlap.argmax())
-        distance = np.linalg.norm(centroids - self._centroid, axis=1)
+        v, u = np.nonzero(self._previous)
+        distance = np.linalg.norm(centroids - [u.mean(), v.mean()], axis=1)
         distance[0] = np.inf
         distance[small] = np.inf
         k = int(distance.argmin())
@@ -282,6 +334,8 @@ class DepthSegmenter(Segmenter):
         return 0
 
     def segment(self, color, depth, label=None):
+        import cv2
+
         if self._camera is None:
             raise ValueError("DepthSegmenter.reset(camera) must be called before segment()")
         depth = np.asarray(depth, dtype=np.float32)
@@ -292,18 +346,23 @@ class DepthSegmenter(Segmenter):
             raise ValueError(f"depth must have shape {shape}, got {depth.shape}")
         cfg = self.config
         keep = self._kept_pixels(depth)
-        count, labels, stats, centroids = surface_components(depth, keep, cfg.edge_abs,
-                                                             cfg.edge_rel)
+        surfaces = _surfaces(depth, keep, cfg.edge_abs, cfg.edge_rel)
         k = 0
         if self._previous is not None:
-            k = self._track(labels, stats, centroids, count)
+            # Common case: the object overlaps its previous mask; labels suffice.
+            count, labels = cv2.connectedComponents(surfaces, connectivity=4)
+            k = self._overlap(labels, count)
         if k == 0:
-            k = self._seed(labels, stats, depth, count)
+            count, labels, stats, centroids = cv2.connectedComponentsWithStats(
+                surfaces, connectivity=4)
+            if self._previous is not None:
+                k = self._track(labels, stats, centroids, count)
+            if k == 0:
+                k = self._seed(labels, stats, depth, count)
         if k == 0:
             return np.zeros(shape, dtype=bool)
         mask = regrow(labels == k, depth, keep, cfg.edge_abs, cfg.edge_rel)
         self._previous = mask
-        self._centroid = centroids[k]
         return mask
 
 

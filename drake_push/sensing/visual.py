@@ -68,6 +68,10 @@ class VisualSensorsConfig:
                 and not self.rgbd.render_label:
             raise ValueError("visual_sensors.rgbd_descriptor.segmenter 'label' needs "
                              "rgbd.render_label = true")
+        if self.rgbd_enabled and self.rgbd_descriptor.edge_source == "color" \
+                and not self.rgbd.render_color:
+            raise ValueError("visual_sensors.rgbd_descriptor.edge_source 'color' needs "
+                             "rgbd.render_color = true")
         return self
 
 
@@ -110,7 +114,8 @@ def add_visual_sensors(builder: DiagramBuilder, world: World,
             camera, config.descriptor, config.rgbd_descriptor, config.rgbd.period,
             config.rgbd.offset + config.processing_delay, labels=object_labels(world),
             exclude_boxes=robot_boxes(world)))
-        builder.Connect(rgbd.color_image_output, rgbd_desc.color_image_input)
+        if rgbd.color_image_output is not None:
+            builder.Connect(rgbd.color_image_output, rgbd_desc.color_image_input)
         builder.Connect(rgbd.depth_image_output, rgbd_desc.depth_image_input)
         if rgbd.label_image_output is not None:
             builder.Connect(rgbd.label_image_output, rgbd_desc.label_image_input)
