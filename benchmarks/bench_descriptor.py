@@ -1,18 +1,35 @@
-"""Time the proximity descriptor three ways on one synthetic 32k-point OS0-32 scan.
+"""Time the proximity descriptor several ways on one synthetic 32k-point OS0-32 scan.
 
-    python benchmarks/bench_descriptor.py
+    python benchmarks/bench_descriptor.py [--rounds 7]
 
-Rows: the vectorised numpy `proximity_descriptor`, an open3d voxel-grid implementation and a
-per-point Python loop; all three must agree. Ratios are against the vectorised row of this run.
+Rows, all on the same scan and all checked to agree:
+  - vectorised: `proximity_descriptor` on the (N, 3) float64 array (the ratios' base);
+  - vectorised on a Drake PointCloud (float32, 3 x N), what `LidarDescriptor` receives;
+  - open3d VoxelGrid: the standard open3d pipeline a user would write — PointCloud from the
+    array, crop to the ROI, squash to the bird's-eye plane, VoxelGrid.
+    create_from_point_cloud_within_bounds, get_voxels — with each voxel's mean x carried by
+    open3d's colour pooling (the cropped points' xyz as colours; AVG pooling averages them);
+  - open3d voxel_down_sample_and_trace: the same with the cell means from open3d's down-sampler
+    (aligned to the ROI through its min/max bounds);
+  - a per-point Python loop over the paper's equations.
+Timing: the rows are interleaved in `--rounds` rounds (so drifting machine load hits them alike)
+and the median of all calls is kept. open3d's OpenMP threads are told to sleep when idle
+(OMP_WAIT_POLICY=PASSIVE, unless set) so that they do not spin on the second core while the
+other rows run.
 """
 
+import argparse
 import math
+import os
 import statistics
 import time
 
-import numpy as np
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before open3d loads its OpenMP runtime
 
-from drake_push.sensing.descriptor import DescriptorConfig, proximity_descriptor
+import numpy as np  # noqa: E402
+from pydrake.perception import PointCloud  # noqa: E402
+
+from drake_push.sensing.descriptor import DescriptorConfig, proximity_descriptor  # noqa: E402
 
 
 def synthetic_scan(seed: int = 0) -> np.ndarray:
@@ -46,15 +63,39 @@ def synthetic_scan(seed: int = 0) -> np.ndarray:
     return origin + t[:, None] * d
 
 
-def open3d_descriptor(points: np.ndarray, cfg: DescriptorConfig, o3d) -> np.ndarray:
-    """Same descriptor through open3d: crop, bird's-eye squash, voxel means, nearest cell per column."""
+def _bev_squash(cfg: DescriptorConfig) -> np.ndarray:
+    """open3d voxels are cubes of side g_x: scale y by g_x / g_y (from y_min) and drop z."""
+    squash = np.diag([1.0, cfg.g_x / cfg.g_y, 0.0, 1.0])
+    squash[1, 3] = -cfg.y_min * cfg.g_x / cfg.g_y
+    return squash
+
+
+def open3d_voxel_grid_descriptor(points: np.ndarray, cfg: DescriptorConfig, o3d) -> np.ndarray:
+    """The standard open3d pipeline: crop, bird's-eye squash, VoxelGrid within the ROI's bounds,
+    get_voxels; each voxel's colour is the mean of its points' colours (AVG pooling), and the
+    colours are the points' xyz, so the nearest voxel of each column gives its mean x."""
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     pcd = pcd.crop(o3d.geometry.AxisAlignedBoundingBox(
         [cfg.x_min, cfg.y_min, cfg.z_min], [cfg.x_max, cfg.y_max, cfg.z_max]))
-    # open3d voxels are cubes of side g_x: scale y by g_x / g_y and drop z (BEV projection).
-    squash = np.diag([1.0, cfg.g_x / cfg.g_y, 0.0, 1.0])
-    squash[1, 3] = -cfg.y_min * cfg.g_x / cfg.g_y
-    pcd.transform(squash)
+    pcd.colors = pcd.points
+    pcd.transform(_bev_squash(cfg))
+    grid = o3d.geometry.VoxelGrid.create_from_point_cloud_within_bounds(
+        pcd, cfg.g_x, [cfg.x_min, 0.0, -cfg.g_x / 2], [cfg.x_max, cfg.S * cfg.g_x, cfg.g_x / 2])
+    end_x = np.full(cfg.S, cfg.x_max)
+    voxels = grid.get_voxels()
+    if voxels:
+        s = np.clip([v.grid_index[1] for v in voxels], 0, cfg.S - 1)
+        np.minimum.at(end_x, s, [v.color[0] for v in voxels])  # the nearest cell's mean is the min
+    return np.abs(end_x - cfg.start_x)
+
+
+def open3d_descriptor(points: np.ndarray, cfg: DescriptorConfig, o3d) -> np.ndarray:
+    """Same descriptor through open3d's down-sampler: crop, bird's-eye squash, voxel means,
+    nearest cell per column."""
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = pcd.crop(o3d.geometry.AxisAlignedBoundingBox(
+        [cfg.x_min, cfg.y_min, cfg.z_min], [cfg.x_max, cfg.y_max, cfg.z_max]))
+    pcd.transform(_bev_squash(cfg))
     down, _, _ = pcd.voxel_down_sample_and_trace(
         cfg.g_x, [cfg.x_min, 0.0, -cfg.g_x / 2], [cfg.x_max, cfg.S * cfg.g_x, cfg.g_x / 2])
     means = np.asarray(down.points)  # one mean point per occupied cell
@@ -85,42 +126,67 @@ def loop_descriptor(points: np.ndarray, cfg: DescriptorConfig) -> np.ndarray:
     return np.abs(np.array(end_x) - cfg.start_x)
 
 
-def median_time(fn, repeats: int) -> float:
-    fn()  # warm up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def interleaved_medians(rows: dict, rounds: int, seconds_per_row: float = 0.15) -> dict:
+    """{name: median seconds per call} over `rounds` rounds that each time every row for about
+    `seconds_per_row`, in turn."""
+    for fn, _ in rows.values():
+        fn()  # warm up
+    samples = {name: [] for name in rows}
+    for _ in range(rounds):
+        for name, (fn, repeats) in rows.items():
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fn()
+                samples[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(v) for name, v in samples.items()}
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=7)
+    args = parser.parse_args()
     cfg = DescriptorConfig().validate()
     points = synthetic_scan()
     in_roi = int(np.sum(np.all((points > [cfg.x_min, cfg.y_min, cfg.z_min])
                                & (points < [cfg.x_max, cfg.y_max, cfg.z_max]), axis=1)))
-    print(f"scan: {len(points)} points, {in_roi} in the ROI")
+    print(f"scan: {len(points)} points, {in_roi} in the ROI; load average "
+          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    cloud = PointCloud(len(points))
+    cloud.mutable_xyzs()[:] = points.T  # float32, as the LiDAR System publishes it
 
     reference = proximity_descriptor(points, cfg)
-    rows = [("vectorised", median_time(lambda: proximity_descriptor(points, cfg), 2000))]
+    np.testing.assert_allclose(proximity_descriptor(cloud, cfg), reference, atol=1e-6,
+                               err_msg="PointCloud input disagrees")
+    rows = {"vectorised": (lambda: proximity_descriptor(points, cfg), 300),
+            "vectorised, PointCloud": (lambda: proximity_descriptor(cloud, cfg), 300)}
     try:
         import open3d as o3d
-    except Exception as exc:  # noqa: BLE001 - any import failure just skips the row
-        print(f"open3d: import failed ({exc}); row skipped")
+    except Exception as exc:  # noqa: BLE001 - any import failure just skips the rows
+        print(f"open3d: import failed ({exc}); rows skipped")
     else:
-        got = open3d_descriptor(points, cfg, o3d)
-        np.testing.assert_allclose(got, reference, atol=1e-9, err_msg="open3d disagrees")
-        rows.append(("open3d", median_time(lambda: open3d_descriptor(points, cfg, o3d), 300)))
-    np.testing.assert_allclose(loop_descriptor(points, cfg), reference, atol=1e-9, err_msg="loop disagrees")
-    rows.append(("python loop", median_time(lambda: loop_descriptor(points, cfg), 15)))
+        for name, fn in (("open3d VoxelGrid", open3d_voxel_grid_descriptor),
+                         ("open3d down-sample", open3d_descriptor)):
+            np.testing.assert_allclose(fn(points, cfg, o3d), reference, atol=1e-9,
+                                       err_msg=f"{name} disagrees")
+            rows[name] = ((lambda fn=fn: fn(points, cfg, o3d)), 60)
+    np.testing.assert_allclose(loop_descriptor(points, cfg), reference, atol=1e-9,
+                               err_msg="loop disagrees")
+    rows["python loop"] = (lambda: loop_descriptor(points, cfg), 2)
     print("descriptors agree: " + " ".join(f"{v:.3f}" for v in reference))
 
-    base = rows[0][1]
-    for name, t in rows:
-        print(f"{name:12s} {t * 1e3:9.3f} ms")
-    for name, t in rows[1:]:
-        print(f"{name} / vectorised = {t / base:.1f}x")
+    times = interleaved_medians(rows, args.rounds)
+    base = times["vectorised"]
+    for name, t in times.items():
+        print(f"{name:24s} {t * 1e3:9.3f} ms")
+    for name, t in times.items():
+        if name != "vectorised":
+            print(f"{name} / vectorised = {t / base:.1f}x")
+    print(f"goal: vectorised <= 0.3 ms per scan: {'met' if base <= 3e-4 else 'NOT met'}")
+    for name in ("open3d VoxelGrid", "open3d down-sample"):
+        if name in times:
+            ratio = times[name] / base
+            print(f"goal: >= 5x faster than {name}: {'met' if ratio >= 5 else 'NOT met'} "
+                  f"({ratio:.1f}x)")
 
 
 if __name__ == "__main__":

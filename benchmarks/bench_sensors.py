@@ -1,7 +1,8 @@
 """Cost per 10 Hz frame of the visual sensors, against the plant measured in the same run, and
 the closed-loop real-time factor of the data-collection system against the plain tactile one.
 
-    python benchmarks/bench_sensors.py [--frames 200] [--sim-time 20] [--closed-loop-only]
+    python benchmarks/bench_sensors.py [--frames 200] [--sim-time 20] [--parallel 2]
+                                       [--closed-loop-only]
 
 Baseline: the pushing world alone (discrete hydroelastic plant, 10 ms steps) simulating 0.1 s,
 i.e. the physics of one sensor period. Rows:
@@ -14,7 +15,9 @@ i.e. the physics of one sensor period. Rows:
   - the closed loop: `tactile` (skin -> RPS, no cameras) and `tactile_record` (the same plus the
     recording LiDAR and RGB-D camera, `record_sensors: true`), built with
     `build_system(load_system_config(name), [2, 2])` and simulated for `--sim-time` s in 0.1 s
-    steps as a trial does (shader compilation included), alternating, median of `--repeats`.
+    steps as a trial does (shader compilation included), alternating, median of `--repeats`;
+    then `--parallel` processes run `tactile_record` at once (as a campaign's process pool
+    does), giving the machine's throughput and the projected time of the paper's campaign.
 Scene for the per-frame rows: the paper box 0.15 m ahead of the bumper, the robot driving at
 0.05 m/s. Goals: LiDAR <= 3 ms and RGB-D <= 5 ms per frame; the paper's data collection (192
 trials of ~110 s simulated) within 40 min on 2 cores. Rendering is CPU-only here (Mesa llvmpipe
@@ -23,6 +26,7 @@ through EGL). Wall times on a shared machine are noisy: the load average is prin
 
 import argparse
 import dataclasses
+import multiprocessing
 import os
 import statistics
 import time
@@ -95,7 +99,32 @@ def closed_loop_seconds(name: str, sim_time: float) -> float:
     return time.perf_counter() - start
 
 
-def closed_loop_rows(sim_time: float, repeats: int) -> list:
+def _parallel_worker(name: str, sim_time: float, barrier, results) -> None:
+    system = build_system(load_system_config(name), [2.0, 2.0])
+    simulator = Simulator(system.diagram)
+    barrier.wait()  # all processes simulate at the same time
+    start = time.perf_counter()
+    simulator.Initialize()
+    for k in range(1, int(round(sim_time / 0.1)) + 1):
+        simulator.AdvanceTo(0.1 * k)
+    results.put(time.perf_counter() - start)
+
+
+def parallel_seconds(name: str, sim_time: float, processes: int) -> list:
+    """Wall times (s) of `processes` simultaneous runs of `sim_time` s of the system `name`."""
+    context = multiprocessing.get_context("spawn")
+    barrier, results = context.Barrier(processes), context.Queue()
+    workers = [context.Process(target=_parallel_worker, args=(name, sim_time, barrier, results))
+               for _ in range(processes)]
+    for worker in workers:
+        worker.start()
+    walls = [results.get() for _ in workers]
+    for worker in workers:
+        worker.join()
+    return walls
+
+
+def closed_loop_rows(sim_time: float, repeats: int, processes: int) -> list:
     walls = {"tactile": [], "tactile_record": []}
     for _ in range(repeats):
         for name in walls:  # alternate, so machine noise hits both alike
@@ -107,9 +136,17 @@ def closed_loop_rows(sim_time: float, repeats: int) -> list:
              sim_time / record, "x"),
             ("  tactile_record / tactile wall time", record / plain, "ratio"),
             ("  sensors' share of the tactile_record wall time", 1.0 - plain / record, "%")]
-    campaign = PAPER_TRIALS * PAPER_TRIAL_TIME / (sim_time / record) / TWO_PROCESS_SPEEDUP
-    rows.append((f"  paper campaign ({PAPER_TRIALS} trials x {PAPER_TRIAL_TIME:g} s) on 2 "
-                 f"processes (x{TWO_PROCESS_SPEEDUP} throughput)", campaign / 60.0, "min"))
+    throughput = TWO_PROCESS_SPEEDUP * sim_time / record
+    how = f"assumed x{TWO_PROCESS_SPEEDUP} for 2 processes"
+    if processes > 1:
+        parallel = parallel_seconds("tactile_record", sim_time, processes)
+        throughput = processes * sim_time / max(parallel)
+        how = f"{processes} processes measured"
+        rows.append((f"  tactile_record, {processes} processes at once: real-time factor of "
+                     "each (mean)", statistics.mean(sim_time / w for w in parallel), "x"))
+        rows.append(("  ... machine throughput (simulated s per wall s)", throughput, "x"))
+    rows.append((f"  paper campaign ({PAPER_TRIALS} trials x {PAPER_TRIAL_TIME:g} s), {how}",
+                 PAPER_TRIALS * PAPER_TRIAL_TIME / throughput / 60.0, "min"))
     return rows
 
 
@@ -208,12 +245,15 @@ def main() -> None:
     parser.add_argument("--sim-time", type=float, default=20.0,
                         help="simulated seconds per closed-loop run")
     parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per system")
+    parser.add_argument("--parallel", type=int, default=2,
+                        help="processes running tactile_record at once (1: skip)")
     parser.add_argument("--closed-loop-only", action="store_true",
                         help="only the closed-loop rows")
     args = parser.parse_args()
-    print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+          + f"; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS', 'unset')} (llvmpipe threads)")
     rows = [] if args.closed_loop_only else frame_rows(args.frames)
-    rows += closed_loop_rows(args.sim_time, args.repeats)
+    rows += closed_loop_rows(args.sim_time, args.repeats, args.parallel)
     base = rows[0][1] if rows[0][2] == "ms" and not args.closed_loop_only else None
     width = max(len(name) for name, _, _ in rows)
     for name, value, unit in rows:

@@ -14,7 +14,9 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_push.sensing.lidar import SensorMount
 from drake_push.sensing.rendering import (
+    RayBoxIntervals,
     label_mask,
+    merge_intervals,
     object_labels,
     points_in_boxes,
     raycast,
@@ -243,3 +245,26 @@ def test_label_mask_and_robot_boxes(box_scene):
     assert np.isclose(boxes[:, 1, 0], 0.30).sum() >= 2
     assert points_in_boxes(np.array([[0.25, 0.0, -0.2], [0.35, 0.0, -0.2]]), boxes).tolist() \
         == [True, False]
+
+
+def test_merge_intervals_and_ray_box_intervals():
+    inf = np.inf
+    t_in = np.array([[2.0, 0.5, inf], [0.0, 3.0, 1.0], [1.0, inf, inf]])
+    t_out = np.array([[3.0, 2.5, -inf], [1.0, 4.0, 2.0], [1.5, -inf, -inf]])
+    lo, hi = merge_intervals(t_in, t_out)
+    assert lo.shape == (3, 2)
+    np.testing.assert_array_equal(lo, [[0.5, inf], [0.0, 3.0], [1.0, inf]])
+    np.testing.assert_array_equal(hi, [[3.0, -inf], [2.0, 4.0], [1.5, -inf]])
+    # Distances along fixed rays inside boxes <=> the points inside the boxes.
+    rng = np.random.default_rng(1)
+    boxes = np.array([[[1.0, -0.5, -0.5], [2.0, 0.5, 0.5]], [[1.8, -0.2, -0.2], [3.0, 0.2, 0.2]],
+                      [[4.0, -1.0, -1.0], [5.0, 1.0, 1.0]]])
+    dirs = rng.normal([1.0, 0.0, 0.0], 0.15, (500, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    intervals = RayBoxIntervals.build(np.zeros(3), dirs, boxes)
+    t = rng.uniform(0.0, 6.0, len(dirs))
+    inside = points_in_boxes(t[:, None] * dirs, boxes)
+    got = np.zeros(len(dirs), bool)
+    got[intervals.index] = intervals.contains(t[intervals.index])
+    np.testing.assert_array_equal(got, inside)
+    assert inside.sum() > 50 and intervals.lo.shape[1] == 2  # disjoint boxes along some rays

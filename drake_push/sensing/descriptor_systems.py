@@ -166,7 +166,11 @@ def roi_pixels(mask: np.ndarray, depth: np.ndarray, rays_R: np.ndarray, origin_R
 
 
 def _edge_image(source: str, color, mask: np.ndarray):
-    return color if source == "color" else mask.view(np.uint8) * np.uint8(255)
+    """The image whose Canny edges `rgbd_edge_points` takes for `source`: the colour image, or
+    the (clipped) mask as 0 / 255."""
+    if source == "color":
+        return color
+    return np.ascontiguousarray(mask, dtype=bool).view(np.uint8) * np.uint8(255)
 
 
 def _single_channel(image) -> np.ndarray:

@@ -162,7 +162,11 @@ class LidarConfig:
     vertical_pitch_deg: Optional[float] = None
     """Angular height of a render pixel at the image centre (deg), along the beam elevations
     (≈ 2.8-3.0° apart); None gives `pixel_pitch_deg`. Coarser rows cost less to render, but a
-    beam near a silhouette falls back to its nearest pixel's ray, up to half a pixel away."""
+    beam near a silhouette falls back to its nearest pixel's ray, up to half a pixel away, and
+    the 4 x 4 smoothness stencil spans more: at 1.0° the renders have half the rows (~0.4 ms
+    less per frame), but the 95th percentile range error doubles (1.6 -> 3.5 mm) and 2 of 14
+    test scenes get a descriptor column 3-3.6 cm off an ideal ray cast that 0.5° pixels keep
+    within 1.3 cm (a LiDAR-RGB-D agreement test then fails), so the default keeps 0.5°."""
     max_sector_deg: float = 70.0
     """Widest azimuth span that one camera covers (deg); fewer cameras cost less."""
     interpolation: str = "bilinear"
@@ -171,12 +175,6 @@ class LidarConfig:
     """Drop returns from the robot's own geometry."""
     self_filter_margin: float = 0.005
     """Growth of the robot's boxes for the self-filter (m)."""
-
-    @property
-    def effective_vertical_pitch_deg(self) -> float:
-        """`vertical_pitch_deg`, or `pixel_pitch_deg` when it is None."""
-        return (self.pixel_pitch_deg if self.vertical_pitch_deg is None
-                else self.vertical_pitch_deg)
 
     def validate(self) -> "LidarConfig":
         for name in ("period", "offset", "min_range", "max_range", "range_noise",
@@ -353,6 +351,9 @@ class BeamLookup:
     pixel_dir: np.ndarray       # (N, 3) ray through the nearest pixel's centre
     pixel_scale: np.ndarray     # (N,) 1 / cos(pixel ray, optical axis)
 
+    def __post_init__(self):
+        self.corner_weight32 = self.corner_weight.astype(np.float32)
+
     @property
     def size(self) -> int:
         return len(self.beam_dir)
@@ -416,7 +417,7 @@ def _sample(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
             ) -> tuple[np.ndarray, np.ndarray]:
     """(N,) ranges and (N,) bool: which beams were interpolated (their return lies along the
     beam; the others' along their nearest pixel's ray)."""
-    near = depth_flat[lookup.pixel_index]
+    near = depth_flat.take(lookup.pixel_index)
     with np.errstate(invalid="ignore"):
         ranges = np.where((near > 0) & (near < np.inf), near * lookup.pixel_scale, np.inf)
     if interpolation != "bilinear":
@@ -426,15 +427,22 @@ def _sample(depth_flat: np.ndarray, lookup: BeamLookup, interpolation: str
     # columns of four pixels through the beam's 2 x 2 block. There 1/depth is interpolated
     # bilinearly (exact on planes, however oblique). A pixel without depth (0: inverse inf;
     # inf: inverse 0, excluded by level > 0 in the block and else making the second
-    # difference inf or NaN) is never smooth.
+    # difference inf or NaN) is never smooth. Float32 throughout, like the depth images.
     with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = 1.0 / depth_flat[lookup.line_index]
-        curvature = np.abs(inverse[:, :-2] - 2.0 * inverse[:, 1:-1] + inverse[:, 2:])
+        inverse = np.reciprocal(depth_flat.take(lookup.line_index))
+        curvature = inverse[:, :-2] + inverse[:, 2:]
+        curvature -= inverse[:, 1:-1]
+        curvature -= inverse[:, 1:-1]
+        np.abs(curvature, out=curvature)
         level = inverse[:, 1:3].min(axis=(0, 1))
-        smooth = (level > 0) & (curvature.max(axis=(0, 1)) <= SMOOTH_TOLERANCE * level)
-        w = lookup.corner_weight
-        blended = lookup.beam_scale / (w[0] * inverse[0, 1] + w[1] * inverse[0, 2]
-                                       + w[2] * inverse[1, 1] + w[3] * inverse[1, 2])
+        smooth = level > 0
+        smooth &= curvature.max(axis=(0, 1)) <= np.float32(SMOOTH_TOLERANCE) * level
+        w = lookup.corner_weight32
+        blend = w[0] * inverse[0, 1]
+        blend += w[1] * inverse[0, 2]
+        blend += w[2] * inverse[1, 1]
+        blend += w[3] * inverse[1, 2]
+        blended = lookup.beam_scale / blend
     return np.where(smooth, blended, ranges), smooth
 
 

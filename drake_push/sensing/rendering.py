@@ -10,8 +10,15 @@ needed. `scene_primitives` and `raycast` ray-cast the same scene in closed form 
 cylinders, the floor): the reference the rendered sensors are tested against.
 
 Frames: base frame R (`base_link`), floor at z = -TOP_PLATE_HEIGHT in R, z = 0 in the world.
+
+Mesa's llvmpipe (the CPU renderer behind EGL on machines without a GPU) rasterises in a pool of
+worker threads by default. The sensors' images are small (0.04-0.1 Mpx), so waking the workers
+on another core costs more than it saves, and a campaign already runs one process per core:
+importing this module sets LP_NUM_THREADS=0 (render in the calling thread) unless it is already
+set. Measured on 2 cores: `tactile_record` 7.9x real time instead of 7.4x (mean of 3 runs each).
 """
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +36,9 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 
 from drake_push.sim.world import World, shape_half_extents
+
+# Before any renderer exists: Mesa reads it when it creates its first llvmpipe screen.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 RENDERER_NAME = "drake_push_vtk"
 """Name of the RenderEngineVtk that all drake-push cameras use."""

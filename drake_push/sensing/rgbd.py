@@ -17,15 +17,17 @@ truth for tests and logging. Turn `render_color` / `render_label` on when they a
 
 Default mode 256 x 144, the smallest depth mode (90 fps). The paper's pipeline only needs the
 object's outline near the bumper, and this mode keeps it: a pixel is ~7 mm at 1 m, a pushed
-object still covers ~7000 pixels, the label-free mask keeps IoU >= 0.95 with the labels, and the
-RGB-D descriptor stays within ~1 cm of the LiDAR's on the test scenes, as at 424 x 240
-(`tests/test_descriptor_systems.py` checks 2 cm). It renders ~2.8x fewer pixels than 424 x 240,
-which with the segmentation and the noise brings a frame in a Diagram from ~6.8 ms to ~4 ms.
-What it costs is precision: f_x is 135 px, so the stereo noise below is 1.7x that at 424 x 240
-and 3.3x that at 848 x 480 (Intel recommends 848 x 480 and decimating on the host; the
-simulation renders the decimated size directly but keeps the noise of the mode it names).
-Use 424 x 240 (the smallest mode the colour stream also has natively) or larger for studies
-of the camera itself.
+object covers 9000-17000 pixels, the label-free mask keeps IoU >= 0.99 with the labels while
+pushing, and the RGB-D descriptor stays within 1.2 cm of the LiDAR's on the test scenes, as at
+424 x 240 (`tests/test_descriptor_systems.py` checks 2 cm). Against the closed form it is within
+1 cm except in the steepest columns of a cylinder, where one pixel is ~1.2 cm of x (0.4 cm at
+424 x 240). In a Diagram an RGB-D frame (depth render, noise, DepthSegmenter, ROI-mask edges,
+descriptor) costs ~4 ms, against ~6.7 ms at 424 x 240 and ~7.9 ms at 480 x 270
+(`benchmarks/bench_sensors.py`, 2 cores). What it costs is precision: f_x is 135 px, so the
+stereo noise below is 1.7x that at 424 x 240 and 3.3x that at 848 x 480 (Intel recommends
+streaming 848 x 480 and decimating on the host; the simulation models the named mode itself).
+Use 424 x 240 (the smallest mode that the colour stream also has natively) or larger for
+studies of the camera itself.
 
 Depth noise: the stereo RMS error model σ(z) = z² · s / (f_x · b) with subpixel accuracy
 s = 0.08 px and baseline b = 0.05 m (Intel's depth-quality note), Gaussian per pixel and frame;

@@ -250,8 +250,9 @@ class DepthSegmenter(Segmenter):
         self._floor_by_height = rise >= 0  # a camera at or below the floor band: test heights
         with np.errstate(divide="ignore", invalid="ignore"):
             floor_depth = np.where((ray_z < 0) & (rise < 0), rise / ray_z, np.inf)
-        limit = np.minimum(floor_depth, np.nextafter(cfg.max_depth, np.inf))
-        self._depth_limit = limit.astype(np.float32)
+        # depth <= max_depth (compared in float32, as the depth is) <=> depth < the next float32
+        above_max = np.nextafter(np.float32(cfg.max_depth), np.float32(np.inf))
+        self._depth_limit = np.minimum(floor_depth.astype(np.float32), above_max)
         # The robot is rigid with the camera, so each pixel ray crosses the robot's boxes at
         # fixed depths: keep, per pixel that meets a box, the union of the boxes' intervals.
         boxes = np.zeros((0, 2, 3)) if exclude_boxes is None else np.asarray(exclude_boxes, float)
