@@ -31,7 +31,7 @@ from drake_push.experiments.campaign import (
     run_spec,
     run_spec_safely,
 )
-from drake_push.experiments.campaign_cli import main as campaign_main
+from drake_push.cli import main as campaign_main
 from drake_push.experiments.store import (
     TrialStore,
     load_campaign,

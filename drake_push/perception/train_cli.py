@@ -82,16 +82,7 @@ def cmd_train(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    """Stand-alone entry point (python -m drake_push.perception.train_cli train ...)."""
-    parser = argparse.ArgumentParser(prog="drake-push")
-    add_train_command(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ValueError as error:
-        parser.exit(2, f"drake-push: error: {error}\n")
+if __name__ == "__main__":  # python -m ... runs the whole drake-push command line
+    from drake_push.cli import main
 
-
-if __name__ == "__main__":
     raise SystemExit(main())

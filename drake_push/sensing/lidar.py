@@ -61,6 +61,7 @@ from drake_push.sensing.rendering import (
     robot_boxes,
 )
 from drake_push.sim.world import World
+from drake_push.validation import check, check_finite
 
 OS0_32_ELEVATIONS_DEG = (
     43.88, 40.9, 37.94, 34.98, 32.06, 29.16, 26.25, 23.37, 20.51, 17.66, 14.81, 11.99, 9.17,
@@ -75,16 +76,6 @@ SMOOTH_TOLERANCE = 0.02
 """Largest second difference of inverse depth, relative to the inverse depth, across the 4 x 4
 pixels around a beam for which the depth is interpolated (else the nearest pixel is used)."""
 INTERPOLATIONS = ("bilinear", "nearest")
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-def _finite(name: str, value) -> None:
-    _check(isinstance(value, (int, float)) and not isinstance(value, bool)
-           and math.isfinite(value), f"{name} must be a finite number, got {value!r}")
 
 
 @dataclass
@@ -103,11 +94,11 @@ class SensorMount:
     def validate(self, name: str = "mount") -> None:
         for key in ("xyz", "rpy_deg"):
             value = getattr(self, key)
-            _check(isinstance(value, (list, tuple)) and len(value) == 3,
+            check(isinstance(value, (list, tuple)) and len(value) == 3,
                    f"{name}.{key} must be a list of 3 numbers, got {value!r}")
             for i, v in enumerate(value):
-                _finite(f"{name}.{key}[{i}]", v)
-        _check(max(abs(v) for v in self.xyz) <= 2.0,
+                check_finite(f"{name}.{key}[{i}]", v)
+        check(max(abs(v) for v in self.xyz) <= 2.0,
                f"{name}.xyz must lie within 2 m of the sensor_mount frame, got {self.xyz}")
 
     def pose(self) -> RigidTransform:
@@ -180,43 +171,43 @@ class LidarConfig:
         for name in ("period", "offset", "min_range", "max_range", "range_noise",
                      "dropout_probability", "pixel_pitch_deg", "max_sector_deg",
                      "self_filter_margin"):
-            _finite(f"lidar.{name}", getattr(self, name))
+            check_finite(f"lidar.{name}", getattr(self, name))
         if self.vertical_pitch_deg is not None:
-            _finite("lidar.vertical_pitch_deg", self.vertical_pitch_deg)
-            _check(0.05 <= self.vertical_pitch_deg <= 5,
+            check_finite("lidar.vertical_pitch_deg", self.vertical_pitch_deg)
+            check(0.05 <= self.vertical_pitch_deg <= 5,
                    f"lidar.vertical_pitch_deg must be in [0.05, 5] deg or null, got "
                    f"{self.vertical_pitch_deg}")
-        _check(self.period > 0, f"lidar.period must be > 0 s, got {self.period}")
-        _check(self.offset >= 0, f"lidar.offset must be >= 0 s, got {self.offset}")
+        check(self.period > 0, f"lidar.period must be > 0 s, got {self.period}")
+        check(self.offset >= 0, f"lidar.offset must be >= 0 s, got {self.offset}")
         self.mount.validate("lidar.mount")
-        _check(isinstance(self.elevations_deg, (list, tuple)) and len(self.elevations_deg) > 0,
+        check(isinstance(self.elevations_deg, (list, tuple)) and len(self.elevations_deg) > 0,
                f"lidar.elevations_deg must be a non-empty list, got {self.elevations_deg!r}")
         for i, e in enumerate(self.elevations_deg):
-            _finite(f"lidar.elevations_deg[{i}]", e)
-            _check(abs(e) < 89.0, f"lidar.elevations_deg[{i}] must be in (-89, 89) deg, got {e}")
-        _check(isinstance(self.columns, int) and 16 <= self.columns <= 4096,
+            check_finite(f"lidar.elevations_deg[{i}]", e)
+            check(abs(e) < 89.0, f"lidar.elevations_deg[{i}] must be in (-89, 89) deg, got {e}")
+        check(isinstance(self.columns, int) and 16 <= self.columns <= 4096,
                f"lidar.columns must be an integer in [16, 4096] (OS0: 512, 1024, 2048), got "
                f"{self.columns!r}")
-        _check(0 < self.min_range < self.max_range,
+        check(0 < self.min_range < self.max_range,
                f"lidar.min_range must be > 0 and < lidar.max_range, got min_range="
                f"{self.min_range} and max_range={self.max_range}")
-        _check(self.range_noise >= 0, f"lidar.range_noise must be >= 0 m, got {self.range_noise}")
-        _check(0 <= self.dropout_probability <= 1,
+        check(self.range_noise >= 0, f"lidar.range_noise must be >= 0 m, got {self.range_noise}")
+        check(0 <= self.dropout_probability <= 1,
                f"lidar.dropout_probability must be in [0, 1], got {self.dropout_probability}")
-        _check(self.dropout_mode in DROPOUT_MODES,
+        check(self.dropout_mode in DROPOUT_MODES,
                f"lidar.dropout_mode must be one of {DROPOUT_MODES}, got {self.dropout_mode!r}")
-        _check(isinstance(self.seed, int) and self.seed >= 0,
+        check(isinstance(self.seed, int) and self.seed >= 0,
                f"lidar.seed must be a non-negative integer, got {self.seed!r}")
         self.coverage.validate()
-        _check(0.05 <= self.pixel_pitch_deg <= 5,
+        check(0.05 <= self.pixel_pitch_deg <= 5,
                f"lidar.pixel_pitch_deg must be in [0.05, 5] deg, got {self.pixel_pitch_deg}")
-        _check(10 <= self.max_sector_deg <= 120,
+        check(10 <= self.max_sector_deg <= 120,
                f"lidar.max_sector_deg must be in [10, 120] deg, got {self.max_sector_deg}")
-        _check(self.interpolation in INTERPOLATIONS,
+        check(self.interpolation in INTERPOLATIONS,
                f"lidar.interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
-        _check(isinstance(self.self_filter, bool),
+        check(isinstance(self.self_filter, bool),
                f"lidar.self_filter must be true or false, got {self.self_filter!r}")
-        _check(self.self_filter_margin >= 0,
+        check(self.self_filter_margin >= 0,
                f"lidar.self_filter_margin must be >= 0 m, got {self.self_filter_margin}")
         return self
 

@@ -58,7 +58,12 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U
+from pydrake.systems.sensors import (
+    CameraInfo,
+    ImageDepth32F,
+    ImageLabel16I,
+    ImageRgba8U,
+)
 
 from drake_push.sensing.lidar import SENSOR_MOUNT_FRAME, SensorMount
 from drake_push.sensing.rendering import (
@@ -68,6 +73,7 @@ from drake_push.sensing.rendering import (
     pixel_intrinsics,
 )
 from drake_push.sim.world import World
+from drake_push.validation import check, check_finite
 
 D435I_MODES = ((1280, 720), (848, 480), (640, 360), (480, 270), (424, 240), (256, 144))
 """16:9 resolutions of the D435i's depth stream (256 x 144 at up to 90 fps only). Colour aligned
@@ -78,16 +84,6 @@ X_BC = RigidTransform(RotationMatrix(np.array([[0.0, 0.0, 1.0],
                                                [-1.0, 0.0, 0.0],
                                                [0.0, -1.0, 0.0]])), np.zeros(3))
 """Optical frame C (x right, y down, z forward) in the camera body frame B (x forward, z up)."""
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-def _finite(name: str, value) -> None:
-    _check(isinstance(value, (int, float)) and not isinstance(value, bool)
-           and math.isfinite(value), f"{name} must be a finite number, got {value!r}")
 
 
 def _default_camera_mount() -> SensorMount:
@@ -137,30 +133,30 @@ class RgbdCameraConfig:
     def validate(self) -> "RgbdCameraConfig":
         for name in ("period", "offset", "hfov_deg", "vfov_deg", "max_depth",
                      "depth_noise_scale", "subpixel_rms", "baseline"):
-            _finite(f"rgbd.{name}", getattr(self, name))
-        _check(self.period > 0, f"rgbd.period must be > 0 s, got {self.period}")
-        _check(self.offset >= 0, f"rgbd.offset must be >= 0 s, got {self.offset}")
-        _check((self.width, self.height) in D435I_MODES,
+            check_finite(f"rgbd.{name}", getattr(self, name))
+        check(self.period > 0, f"rgbd.period must be > 0 s, got {self.period}")
+        check(self.offset >= 0, f"rgbd.offset must be >= 0 s, got {self.offset}")
+        check((self.width, self.height) in D435I_MODES,
                f"rgbd.width x rgbd.height must be a D435i 16:9 mode {D435I_MODES}, got "
                f"{self.width} x {self.height}")
         for name in ("hfov_deg", "vfov_deg"):
             value = getattr(self, name)
-            _check(10 < value < 150, f"rgbd.{name} must be in (10, 150) deg, got {value}")
+            check(10 < value < 150, f"rgbd.{name} must be in (10, 150) deg, got {value}")
         self.mount.validate("rgbd.mount")
         if self.min_depth is not None:
-            _finite("rgbd.min_depth", self.min_depth)
-            _check(0 < self.min_depth < self.max_depth,
+            check_finite("rgbd.min_depth", self.min_depth)
+            check(0 < self.min_depth < self.max_depth,
                    f"rgbd.min_depth must be > 0 and < rgbd.max_depth, got {self.min_depth}")
-        _check(self.max_depth > 0, f"rgbd.max_depth must be > 0 m, got {self.max_depth}")
+        check(self.max_depth > 0, f"rgbd.max_depth must be > 0 m, got {self.max_depth}")
         for name in ("depth_noise_scale", "subpixel_rms", "baseline"):
             value = getattr(self, name)
-            _check(value >= 0 if name == "depth_noise_scale" else value > 0,
+            check(value >= 0 if name == "depth_noise_scale" else value > 0,
                    f"rgbd.{name} must be {'>= 0' if name == 'depth_noise_scale' else '> 0'}, "
                    f"got {value}")
         for name in ("render_color", "render_label"):
-            _check(isinstance(getattr(self, name), bool),
+            check(isinstance(getattr(self, name), bool),
                    f"rgbd.{name} must be true or false, got {getattr(self, name)!r}")
-        _check(isinstance(self.seed, int) and self.seed >= 0,
+        check(isinstance(self.seed, int) and self.seed >= 0,
                f"rgbd.seed must be a non-negative integer, got {self.seed!r}")
         return self
 

@@ -41,6 +41,7 @@ from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_push.sim.objects import resolve_object_model
+from drake_push.validation import check, check_finite
 
 BUMPER_FACE_X = 0.30
 """x of the bumper face in the base frame R (m); also the start of the paper's ROI."""
@@ -53,16 +54,6 @@ BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 _CONTACT_APPROXIMATIONS = ("lagged", "similar", "sap", "tamsi")
 
 
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-def _finite(name: str, value: float) -> None:
-    _check(isinstance(value, (int, float)) and math.isfinite(value),
-           f"{name} must be a finite number, got {value!r}")
-
-
 @dataclass
 class FrictionPair:
     """The Coulomb friction of the two contacts that matter, as the paper states them."""
@@ -73,8 +64,8 @@ class FrictionPair:
     def validate(self) -> None:
         for name in ("object_ground", "object_robot"):
             value = getattr(self, name)
-            _finite(f"friction.{name}", value)
-            _check(0 < value <= 2, f"friction.{name} must be in (0, 2], got {value}")
+            check_finite(f"friction.{name}", value)
+            check(0 < value <= 2, f"friction.{name} must be in (0, 2], got {value}")
 
 
 FRICTION_SETS = {
@@ -134,9 +125,9 @@ class ObjectPlacement:
 
     def validate(self) -> None:
         for name in ("gap", "lateral", "yaw_deg"):
-            _finite(f"placement.{name}", getattr(self, name))
-        _check(0 <= self.gap <= 1.0, f"placement.gap must be in [0, 1] m, got {self.gap}")
-        _check(abs(self.lateral) <= 1.0,
+            check_finite(f"placement.{name}", getattr(self, name))
+        check(0 <= self.gap <= 1.0, f"placement.gap must be in [0, 1] m, got {self.gap}")
+        check(abs(self.lateral) <= 1.0,
                f"placement.lateral must be in [-1, 1] m, got {self.lateral}")
 
 
@@ -163,19 +154,19 @@ class WorldConfig:
     """Velocity gain kd of the in-plant yaw actuator (N·m·s/rad)."""
 
     def validate(self) -> None:
-        _finite("plant.time_step", self.plant.time_step)
-        _check(0 < self.plant.time_step <= 0.05,
+        check_finite("plant.time_step", self.plant.time_step)
+        check(0 < self.plant.time_step <= 0.05,
                f"plant.time_step must be in (0, 0.05] s (a discrete plant), got "
                f"{self.plant.time_step}")
-        _check(self.plant.discrete_contact_approximation in _CONTACT_APPROXIMATIONS,
+        check(self.plant.discrete_contact_approximation in _CONTACT_APPROXIMATIONS,
                f"plant.discrete_contact_approximation must be one of {_CONTACT_APPROXIMATIONS}, "
                f"got {self.plant.discrete_contact_approximation!r}")
         self.friction.validate()
         self.placement.validate()
         for name in ("base_damping_linear", "base_damping_angular"):
             value = getattr(self, name)
-            _finite(name, value)
-            _check(value > 0, f"{name} must be > 0, got {value}")
+            check_finite(name, value)
+            check(value > 0, f"{name} must be > 0, got {value}")
         resolve_object_model(self.object)
 
 
@@ -302,7 +293,7 @@ def add_world(builder: DiagramBuilder, config: WorldConfig) -> World:
     plant.Finalize()
     body = plant.GetUniqueFloatingBaseBodyOrThrow(obj)
     mass = sum(b.default_mass() for b in object_bodies)
-    _check(mass > 0, f"object model {object_path} must have a positive mass, got {mass}")
+    check(mass > 0, f"object model {object_path} must have a positive mass, got {mass}")
     plant.SetDefaultFloatingBaseBodyPose(body, _initial_object_pose(plant, inspector, object_bodies,
                                                             config.placement))
     return World(plant=plant, scene_graph=scene_graph, base=base, object=obj,
