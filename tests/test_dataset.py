@@ -128,3 +128,25 @@ def test_dataset_errors(tmp_path):
         build_dataset([tmp_path / "train"], [], tmp_path / "d.h5")
     with pytest.raises(ValueError, match="does not exist"):
         build_dataset([tmp_path / "nope"], [], tmp_path / "d.npz")
+
+
+def test_dataset_command_builds_the_file_from_campaign_folders(tmp_path, capsys):
+    """`drake-push dataset` on two tiny collected campaigns (tactile_record, 3 s each)."""
+    from drake_push.cli import main
+
+    for split, target in (("train", "2,2"), ("val", "-2,0")):
+        assert main(["campaign", "--system", "tactile_record", "--objects", "box",
+                     "--frictions", "mu1", f"--targets={target}", "--max-time", "3",
+                     "--executor", "serial", "--no-progress", "--out",
+                     str(tmp_path / split)]) == 0
+    out = tmp_path / "windows.npz"
+    assert main(["dataset", "--train", str(tmp_path / "train"), "--val", str(tmp_path / "val"),
+                 "--out", str(out)]) == 0
+    data = np.load(out)
+    # 3 s at 10 Hz = 31 samples → 31 - 20 + 1 = 12 windows per trial.
+    assert data["lidar_descriptor/X_train"].shape == (12, 20, 12)
+    assert data["rgbd_descriptor/X_val"].shape == (12, 20, 12)
+    assert "wrote" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["dataset", "--train", str(tmp_path / "nope"), "--val", str(tmp_path / "val"),
+              "--out", str(out)])

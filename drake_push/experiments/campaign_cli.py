@@ -141,6 +141,18 @@ def add_campaign_commands(subparsers) -> None:
     _add_run_arguments(campaign)
     campaign.set_defaults(func=cmd_campaign)
 
+    dataset = subparsers.add_parser(
+        "dataset", help="turn collected campaigns into one training file of descriptor windows",
+        description="Build the CPM's training windows (20 consecutive descriptors, targets at "
+                    "the last step) from campaign folders, split into train and val.")
+    dataset.add_argument("--train", nargs="+", type=Path, required=True, metavar="DIR",
+                         help="campaign folders of the training split (e.g. paper-train)")
+    dataset.add_argument("--val", nargs="+", type=Path, required=True, metavar="DIR",
+                         help="campaign folders of the validation split (e.g. paper-val)")
+    dataset.add_argument("--out", type=Path, required=True, help="the .npz file to write")
+    dataset.add_argument("--window", type=positive_int, default=20)
+    dataset.set_defaults(func=cmd_dataset)
+
 
 def specs_from_args(args) -> list:
     """The campaign's specs from parsed `collect`/`campaign` arguments."""
@@ -194,6 +206,19 @@ def cmd_campaign(args) -> int:
         print(f"drake-push: {report.errors} trials failed with an error (listed in "
               f"{Path(args.out) / 'summary.md'}; rerun with --retry-errors)", file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    from drake_push.perception.dataset import build_dataset
+
+    for folder in (*args.train, *args.val):
+        if not folder.is_dir():
+            raise ValueError(f"campaign folder {str(folder)!r} does not exist")
+    metadata = build_dataset(args.train, args.val, args.out, window=args.window)
+    for key, counts in metadata["counts"].items():
+        print(f"{key}: {counts}")
+    print(f"wrote {args.out}")
     return 0
 
 
