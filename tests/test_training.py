@@ -5,13 +5,15 @@ import json
 
 import numpy as np
 import pytest
+import torch  # noqa: E402  (conftest imports pydrake first)
 
+from drake_push.cli import main
 from drake_push.experiments.campaign import TrialSpec, error_result
 from drake_push.experiments.store import TrialStore
 from drake_push.experiments.trial import TrialResult
 from drake_push.perception.dataset import build_dataset
 from drake_push.perception.models import scale_windows
-from drake_push.perception.train_cli import DEFAULTS, add_train_command, main
+from drake_push.perception.train_cli import DEFAULTS, add_train_command
 from drake_push.perception.training import (
     TrainingConfig,
     contact_metrics,
@@ -19,8 +21,6 @@ from drake_push.perception.training import (
     train_from_dataset,
 )
 from drake_push.sensing.descriptor import DescriptorConfig
-
-import torch  # noqa: E402  (conftest imports pydrake first)
 
 
 def synthetic_windows(n: int, seed: int, S: int = 12, T: int = 20):
