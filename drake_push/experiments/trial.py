@@ -119,16 +119,16 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
     names = ("time", "base_pose", "object_pose", "contact", "taxels", "normal_force", "twist",
              "rps_mode", "contact_distance")
     sensors = system.sensors
-    sensor_ports = {}
+    extra_ports = {}
     if sensors is not None:
-        sensor_ports = {name: port for name, port in (
-            ("lidar_descriptor", sensors.lidar_descriptor),
-            ("rgbd_descriptor", sensors.rgbd_descriptor)) if port is not None}
-        names += tuple(sensor_ports)
+        extra_ports.update(lidar_descriptor=sensors.lidar_descriptor,
+                           rgbd_descriptor=sensors.rgbd_descriptor)
     if system.cpm is not None:
-        sensor_ports["estimated_contact"] = system.cpm.contact_output
-        sensor_ports["contact_probabilities"] = system.cpm.contact_probabilities_output
-        names += ("estimated_contact", "contact_probabilities")
+        extra_ports.update(estimated_contact=system.cpm.contact_output,
+                           contact_probabilities=system.cpm.contact_probabilities_output)
+    extra_ports = {name: (port, port.get_system().GetMyContextFromRoot(root))
+                   for name, port in extra_ports.items() if port is not None}
+    names += tuple(extra_ports)
     clouds = [] if sensors is not None and config.record_clouds and sensors.lidar_cloud else None
     rows = {name: [] for name in names}
 
@@ -145,8 +145,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
         rows["rps_mode"].append(int(system.controller.mode_output.Eval(controller_context)[0]))
         rows["contact_distance"].append(
             system.monitor.distance_output_port.Eval(monitor_context)[0])
-        for name, port in sensor_ports.items():
-            rows[name].append(port.Eval(port.get_system().GetMyContextFromRoot(root)).copy())
+        for name, (port, context) in extra_ports.items():
+            rows[name].append(port.Eval(context).copy())
         if clouds is not None:
             lidar_context = sensors.lidar.GetMyContextFromRoot(root)
             clouds.append(sensors.lidar_cloud.Eval(lidar_context).xyzs().T.copy())
