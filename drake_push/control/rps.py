@@ -17,6 +17,8 @@ import numpy as np
 
 from pydrake.systems.framework import LeafSystem
 
+from drake_push.sim.world import BUMPER_FACE_X
+
 
 class RpsMode(IntEnum):
     """State of the RPS state machine."""
@@ -71,7 +73,7 @@ class RpsParams:
     d_succ: float = 0.05
     approach_speed: float = 0.01
     creep_speed: float = 0.01
-    contact_x: float = 0.30
+    contact_x: float = BUMPER_FACE_X
     gamma_max: float = math.pi / 2 - 0.05
     realignment: bool = True
     adaptive: bool = True
