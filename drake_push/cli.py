@@ -12,9 +12,12 @@ from drake_push.sim.objects import OBJECTS
 from drake_push.sim.world import FRICTION_SETS
 
 
-def _add_trial_arguments(parser: argparse.ArgumentParser, defaults: dict) -> None:
-    parser.add_argument("--system", default=defaults.get("system", "tactile"),
-                        help=f"a shipped system ({', '.join(available_systems())}) or a YAML file")
+def _add_trial_arguments(parser: argparse.ArgumentParser, defaults: dict,
+                         with_system: bool = True) -> None:
+    if with_system:
+        parser.add_argument("--system", default=defaults.get("system", "tactile"),
+                            help=f"a shipped system ({', '.join(available_systems())}) or a "
+                                 "YAML file")
     parser.add_argument("--object", default=defaults.get("object", "box"),
                         help=f"a catalogue object ({', '.join(OBJECTS)}) or a URDF/SDFormat path")
     parser.add_argument("--friction", default=defaults.get("friction", "mu1"),
@@ -64,19 +67,53 @@ def _cmd_run(args) -> int:
     return 0
 
 
+DEMO_SYSTEMS = {"skin": "tactile", "lidar_cpm": "lidar"}
+"""The demo's runs: label -> shipped system (the skin drives, then the LiDAR CPM drives)."""
+
+
+def comparison_table(summaries: dict) -> str:
+    """A plain-text table of TrialSummaries by label: the outcome judged by the true contact
+    point and the paper's way (by the contact point the controller used), the closest approach,
+    mean |l|, the CPM's estimate quality and the real-time factor."""
+    header = (f"{'run':<10} {'result (true contact)':<22} {'paper':<8} {'min dist (m)':>12} "
+              f"{'at (s)':>7} "
+              f"{'mean |l| (m)':>12} {'l RMSE (cm)':>11} {'presence':>8} {'type':>6} "
+              f"{'x RT':>5}")
+    rows = [header, "-" * len(header)]
+    for label, s in summaries.items():
+        verdict = "success" if s.success else f"fail ({s.end_reason})"
+        estimate = (f"{s.l_rmse * 100:>11.2f} {s.presence_accuracy * 100:>7.1f}% "
+                    f"{s.type_accuracy * 100:>5.1f}%" if s.l_rmse == s.l_rmse
+                    else f"{'-':>11} {'-':>8} {'-':>6}")
+        paper = "-" if s.success_estimated is None else \
+            ("success" if s.success_estimated else "fail")
+        rows.append(f"{label:<10} {verdict:<22} {paper:<8} {s.min_distance:>12.3f} "
+                    f"{s.min_distance_time:>7.1f} {s.mean_abs_l:>12.3f} {estimate} "
+                    f"{s.real_time_factor:>5.1f}")
+    return "\n".join(rows)
+
+
 def _cmd_demo(args) -> int:
-    args.html = args.out / "replay.html"
-    args.plot = args.out / "trial.png"
     args.progress = True
-    result, config = _run_one(args, args.system)
+    args.out.mkdir(parents=True, exist_ok=True)
+    results, configs = {}, {}
+    for label, system in DEMO_SYSTEMS.items():
+        args.html = args.out / f"replay_{label}.html"
+        print(f"{label}: pushing the {args.object} to {tuple(args.target)} with the "
+              f"'{system}' system", flush=True)
+        results[label], configs[label] = _run_one(args, system)
     from drake_push.experiments.plotting import plot_trials
 
-    plot_trials({result.summary.system: result}, args.plot, config.rps.contact_x)
-    write_text_atomic(args.out / "summary.json", result.summary.to_json() + "\n")
-    print(result.summary.one_line())
-    print(f"wrote {args.html} (Meshcat replay), {args.plot} (paths and contact), "
+    plot = args.out / "demo.png"
+    plot_trials(results, plot, configs["skin"].rps.contact_x)
+    summaries = {label: result.summary for label, result in results.items()}
+    write_text_atomic(args.out / "summary.json", "{" + ", ".join(
+        f'"{label}": {s.to_json()}' for label, s in summaries.items()) + "}\n")
+    print(comparison_table(summaries))
+    replays = ", ".join(str(args.out / f"replay_{label}.html") for label in results)
+    print(f"wrote {replays} (Meshcat replays), {plot} (paths, true and estimated contact), "
           f"{args.out / 'summary.json'}")
-    return 0 if result.summary.end_reason != "error" else 1
+    return 0 if all(s.end_reason != "error" for s in summaries.values()) else 1
 
 
 def _cmd_systems(_args) -> int:
@@ -96,9 +133,10 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     run.set_defaults(func=_cmd_run)
 
-    demo = commands.add_parser("demo", help="the main job on built-in defaults: push the box "
-                                            "to (2, 2), write a replay and a plot")
-    _add_trial_arguments(demo, {})
+    demo = commands.add_parser(
+        "demo", help="the main job on built-in defaults: push the box to (2, 2) with the skin "
+                     "and with the LiDAR CPM, write replays and a plot, print a comparison")
+    _add_trial_arguments(demo, {}, with_system=False)
     demo.add_argument("--out", type=Path, default=Path("out/demo"),
                       help="folder for the replay, the plot and the summary")
     demo.set_defaults(func=_cmd_demo)
@@ -107,10 +145,12 @@ def make_parser() -> argparse.ArgumentParser:
     systems.set_defaults(func=_cmd_systems)
 
     from drake_push.experiments.campaign_cli import add_campaign_commands
+    from drake_push.experiments.reproduce import add_reproduce_commands
     from drake_push.perception.train_cli import add_train_command
 
     add_campaign_commands(commands)
     add_train_command(commands)
+    add_reproduce_commands(commands)
     return parser
 
 

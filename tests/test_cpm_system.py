@@ -207,3 +207,24 @@ def test_descriptor_mismatch_and_bad_parameters_are_refused(tmp_path):
     for _, context in step_through(cpm, data):
         pass
     assert np.array_equal(cpm.contact_output.Eval(context), direct(model, data)[0])
+
+
+def test_inference_runs_on_one_torch_thread_and_restores_the_count(monkeypatch):
+    import drake_push.perception.cpm_system as cpm_module
+
+    seen = []
+    original = cpm_module.cpm_step
+
+    def recording_step(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(cpm_module, "cpm_step", recording_step)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        list(step_through(ContactPerceptionModule(make_model()), stream(3)))
+        assert seen == [1, 1, 1]
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(threads)

@@ -63,3 +63,33 @@ def test_missing_model_is_a_clear_error(tmp_path):
     config.cpm.model_dir = str(tmp_path / "nowhere")
     with pytest.raises(ValueError, match="no trained CPM in cpm.model_dir"):
         build_system(config, [2.0, 2.0])
+
+
+def test_shipped_model_is_the_default_and_matches_the_lidar_descriptor():
+    from drake_push.perception.checkpoint import load_cpm, read_sidecar
+
+    config = load_system_config("lidar")
+    model_dir = config.cpm.resolved_model_dir()
+    model = load_cpm(model_dir, config.sensors.descriptor, "lidar")
+    assert model.descriptor.S == 12 and model.descriptor.window == 20
+    metrics = read_sidecar(model_dir)["metrics"]
+    # the validation metrics of both descriptors are recorded (the RGB-D ones without retraining)
+    assert set(metrics["by_descriptor"]) == {"lidar", "rgbd"}
+    assert metrics["by_descriptor"]["lidar"]["cte_accuracy"] > 0.9
+    assert metrics["by_descriptor"]["lidar"]["presence_accuracy"] > 0.95
+
+
+def test_lidar_cpm_with_the_shipped_model_pushes_the_box_to_a_near_target():
+    """The paper's verdict: the robot stops with its estimated contact point within d_succ of
+    the target; the true contact point is then within d_succ + 1 cm of it. A CPM trial runs on
+    past the true contact reaching the target, until the controller stops."""
+    config = configure(load_system_config("lidar"), "box", "mu1")
+    config.trial.max_time = 80.0
+    result = run_trial(config, [1.5, 0.5], system_name="lidar")
+    summary = result.summary
+    assert summary.end_reason == "stopped", summary.one_line()
+    assert summary.success_estimated
+    assert summary.min_estimated_distance < config.trial.success_distance
+    assert summary.min_distance < config.trial.success_distance + 0.01
+    assert summary.success == (summary.min_distance < config.trial.success_distance)
+    assert summary.presence_accuracy > 0.9

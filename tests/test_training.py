@@ -47,7 +47,34 @@ def data():
 
 
 def _config(**kwargs):
-    return TrainingConfig(**{"epochs": 20, "batch_size": 16, "progress": False, **kwargs})
+    return TrainingConfig(**{"epochs": 20, "batch_size": 16, "progress": False,
+                             "epoch_subsample": 1, **kwargs})
+
+
+class _RecordingNet(torch.nn.Module):
+    """Predicts a learnable constant and records the first feature of every window it sees."""
+
+    def __init__(self):
+        super().__init__()
+        self.bias = torch.nn.Parameter(torch.zeros(1))
+        self.seen = []
+
+    def forward(self, x):
+        if self.training:
+            self.seen.append(x[:, 0, 0].detach().numpy().astype(int).copy())
+        return self.bias.expand(len(x), 1)
+
+
+def test_epoch_subsample_rotates_through_every_window():
+    from drake_push.perception.training import fit_network
+
+    n, k = 10, 3
+    X = torch.arange(n, dtype=torch.float32)[:, None, None].expand(n, 2, 1).contiguous()
+    y = torch.zeros(n, 1)
+    net = _RecordingNet()
+    config = _config(epochs=k, epoch_subsample=k, batch_size=n)
+    fit_network(net, torch.nn.MSELoss(), X, y, X, y, config, "test")
+    assert [sorted(seen.tolist()) for seen in net.seen] == [[0, 3, 6, 9], [1, 4, 7], [2, 5, 8]]
 
 
 def test_training_converges_on_a_learnable_dataset(data):

@@ -10,7 +10,8 @@ from drake_push.io import atomic_path
 
 def plot_trials(results: dict, path, contact_x: float = 0.30) -> Path:
     """One PNG: the base, object and contact-point paths of each labelled TrialResult with the
-    target (left), and each trial's contact location l over time with its RPS mode (right)."""
+    target (left), and each trial's true contact location l over time, its estimate (dashed)
+    where a CPM drove, and its RPS mode (right)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -30,7 +31,11 @@ def plot_trials(results: dict, path, contact_x: float = 0.30) -> Path:
         ax_xy.plot(contact[touching, 0], contact[touching, 1], ".", color=color, ms=2,
                    label=f"{label}: contact point")
         ax_l.plot(s["time"], np.where(touching, s["contact"][:, 1], np.nan), color=color,
-                  label=f"{label}: l")
+                  label=f"{label}: true l (skin)")
+        if "estimated_contact" in s:
+            estimated = s["estimated_contact"]
+            ax_l.plot(s["time"], np.where(estimated[:, 0] > 0, estimated[:, 1], np.nan), "--",
+                      color=color, lw=1.2, label=f"{label}: estimated l (CPM)")
         for mode, marker in ((RpsMode.REALIGN, "|"), (RpsMode.CONTACT_LOST, "x")):
             at = s["rps_mode"] == mode
             ax_l.plot(s["time"][at], np.full(at.sum(), 0.33), marker, color=color, ms=4)

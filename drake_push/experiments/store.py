@@ -63,16 +63,17 @@ def write_trial(path, spec: TrialSpec, result: TrialResult) -> Path:
     return Path(path)
 
 
-def read_trial(path, series: bool = True) -> tuple[TrialSpec, TrialResult]:
+def read_trial(path, series: bool = True, keys=None) -> tuple[TrialSpec, TrialResult]:
     """(spec, result) of a trial file; with `series=False` only the spec and the summary are
-    read. Raises ValueError if the file is missing or not a complete trial file."""
+    read, with `keys` only those series that the file has. Raises ValueError if the file is
+    missing or not a complete trial file."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             spec = TrialSpec.from_json(str(data[SPEC_ENTRY][()]))
             summary = _summary_from_dict(json.loads(str(data[SUMMARY_ENTRY][()])))
             arrays = {name: data[name] for name in data.files
-                      if series and name not in _RESERVED}
+                      if series and name not in _RESERVED and (keys is None or name in keys)}
     except FileNotFoundError:
         raise ValueError(f"trial file {str(path)!r} does not exist") from None
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as error:

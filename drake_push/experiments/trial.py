@@ -1,10 +1,17 @@
 """One trial: one system pushing one object with one friction set to one target.
 
 A trial ends on the first of: success (the true contact point within `success_distance` of the
-target), the controller stopping (it believes it has arrived), `max_time` of simulated time, or
+target; only where the skin drives), the controller stopping (it believes it has arrived),
+`max_time` of simulated time, or
 `max_contact_lost` seconds *cumulated* without contact after the first contact (a momentary loss
 that is re-established does not reset the count; the paper's rule reads either way and the
 cumulative one is the stricter).
+
+Where a CPM drives, the trial goes on past the true contact point reaching the target, until the
+controller stops, so that success can be judged both ways: `success` is the true contact point
+having come within `success_distance` of the target, `success_estimated` the controller having
+stopped there by its own (estimated) contact point, which is the paper's verdict. Where the skin
+drives the two are the same.
 """
 
 import dataclasses
@@ -38,6 +45,7 @@ class TrialSummary:
     friction: list[float]
     target: list[float]
     success: bool
+    """The true contact point came within success_distance of the target."""
     end_reason: str
     min_distance: float
     min_distance_time: float
@@ -54,12 +62,22 @@ class TrialSummary:
     """Fraction of samples where the estimate and the truth agree on contact vs no contact."""
     type_accuracy: float = float("nan")
     """Fraction of samples where the estimated contact type equals the true one."""
+    success_estimated: bool | None = None
+    """The paper's verdict: the contact point the controller uses came within success_distance
+    of the target (it stopped there). Equals `success` where the skin drives; None in records
+    written before this field existed."""
+    min_estimated_distance: float = float("nan")
+    """Smallest distance (m) of the contact point the controller uses to the target (equals
+    min_distance where the skin drives)."""
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), allow_nan=True)
 
     def one_line(self) -> str:
         verdict = "SUCCESS" if self.success else f"FAIL ({self.end_reason})"
+        if self.success_estimated is not None and self.success_estimated != self.success:
+            verdict += (" (by its estimated contact: " +
+                        ("success)" if self.success_estimated else "fail)"))
         return (f"{self.system} | {self.object} | friction {self.friction} | target "
                 f"{self.target}: {verdict}, min distance {self.min_distance:.3f} m at "
                 f"{self.min_distance_time:.1f} s, mean |l| {self.mean_abs_l:.3f} m, "
@@ -174,7 +192,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
             had_contact |= touching
             if had_contact and not touching and k > 0:
                 lost += limits.record_period
-            if rows["contact_distance"][-1] < limits.success_distance:
+            if rows["contact_distance"][-1] < limits.success_distance \
+                    and system.cpm is None:
                 end_reason = "success"
                 break
             if rows["rps_mode"][-1] == RpsMode.STOP:
@@ -205,6 +224,17 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
     return TrialResult(summary=summary, series=series)
 
 
+def estimated_contact_distance(series, target, params) -> np.ndarray:
+    """(N,) distance (m) of the CPM's estimated contact point to `target` at each record, NaN
+    where the estimate says no contact; the twin of series["contact_distance"]."""
+    from drake_push.control.rps import contact_point_error
+
+    estimated = series["estimated_contact"]
+    return np.array([np.linalg.norm(contact_point_error(pose, l, target, params))
+                     if kind > 0 else np.nan
+                     for pose, (kind, l) in zip(series["base_pose"], estimated)])
+
+
 def summarize(series, config: SystemConfig, target, system_name, end_reason, error,
               wall_time) -> TrialSummary:
     """The TrialSummary of a recorded time series."""
@@ -217,13 +247,21 @@ def summarize(series, config: SystemConfig, target, system_name, end_reason, err
         min_distance, t_min = float(distance[index]), float(series["time"][index])
         swept = swept_angle_normalised(series["time"], series["base_pose"][:, 2], t_min)
     sim_time = float(series["time"][-1]) if len(series["time"]) else 0.0
-    estimate = estimate_metrics(series["contact"], series["estimated_contact"]) \
-        if "estimated_contact" in series else {}
+    estimate, success = {}, end_reason == "success"
+    success_estimated, min_estimated = success, min_distance
+    if "estimated_contact" in series:
+        estimate = estimate_metrics(series["contact"], series["estimated_contact"])
+        success = bool(np.nanmin(distance, initial=np.inf) < config.trial.success_distance)
+        success_estimated = end_reason == "stopped"
+        estimated = estimated_contact_distance(series, target, config.rps)
+        min_estimated = float(np.nanmin(estimated)) if not np.all(np.isnan(estimated)) \
+            else float("nan")
     friction = config.world.friction
     return TrialSummary(
         system=system_name or config.contact_source, object=config.world.object,
         friction=[friction.object_ground, friction.object_robot],
-        target=[float(v) for v in target], success=end_reason == "success",
+        target=[float(v) for v in target], success=success,
+        success_estimated=success_estimated, min_estimated_distance=min_estimated,
         end_reason=end_reason, min_distance=min_distance, min_distance_time=t_min,
         mean_abs_l=mean_abs_l(series["contact"]), swept_angle_norm=swept, sim_time=sim_time,
         wall_time=wall_time, real_time_factor=sim_time / wall_time if wall_time > 0 else 0.0,

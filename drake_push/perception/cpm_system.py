@@ -18,6 +18,7 @@ controller's update (e.g. descriptor ready at 0.09 s + k·0.1 s, controller at k
 """
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -32,6 +33,23 @@ from drake_push.perception.models import (
 from drake_push.sensing.tactile import ContactType
 
 WARMUPS = ("none", "pad")
+
+
+@contextmanager
+def single_torch_thread():
+    """Runs the body with one torch intra-op thread, then restores the count. One 20 x 12
+    window gains nothing from a thread pool, and with the cores busy (a campaign's other
+    workers, the renderer) idle pool threads spinning slow a trial down ~10x."""
+    import torch
+
+    threads = torch.get_num_threads()
+    if threads != 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if threads != 1:
+            torch.set_num_threads(threads)
 
 
 def push_descriptor(window: np.ndarray, count: int, descriptor) -> tuple[np.ndarray, int]:
@@ -165,7 +183,8 @@ class ContactPerceptionModule(LeafSystem):
     def _update(self, context, discrete_state):
         window, count = self.get_window(context)
         window, count = push_descriptor(window, count, self.descriptor_input.Eval(context))
-        contact, probabilities = cpm_step(self.model, window, count, self.warmup)
+        with single_torch_thread():
+            contact, probabilities = cpm_step(self.model, window, count, self.warmup)
         discrete_state.get_mutable_vector(self._window_state).SetFromVector(window.ravel())
         discrete_state.get_mutable_vector(self._count_state).SetFromVector([float(count)])
         discrete_state.get_mutable_vector(self._contact_state).SetFromVector(contact)

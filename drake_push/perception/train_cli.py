@@ -1,7 +1,8 @@
 """`drake-push train`: fit the Contact Perception Module on a contact dataset.
 
     drake-push train --data data/contact.npz --out models/lidar [--descriptor lidar]
-                     [--epochs 200] [--seed 0] [--batch-size 256] [--lr 1e-3] [--threads 1]
+                     [--epochs 200] [--seed 0] [--batch-size 256] [--lr 1e-3] [--threads 2]
+                     [--subsample 3]
                      [--system SYSTEM] [--no-progress]
 
 writes MODEL_DIR/cle.pt, cte.pt, model.json and training_curves.png and prints the validation
@@ -15,7 +16,8 @@ from drake_push.arguments import non_negative_int, positive_float, positive_int
 
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
 # (≈ 1 s); tests/test_training.py checks that they agree.
-DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 1,
+DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 2,
+            "epoch_subsample": 3,
             "cle_windows": "contact"}
 
 
@@ -43,8 +45,12 @@ def add_train_command(subparsers) -> argparse.ArgumentParser:
     train.add_argument("--lr", type=positive_float, default=defaults.lr,
                        help=f"Adam learning rate (default: {defaults.lr:g})")
     train.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
-                       help="torch threads; 1 is reproducible across machines, 0 leaves "
+                       help="torch threads; a run is reproducible for a fixed count, 0 leaves "
                             f"torch's default (default: {defaults.num_threads})")
+    train.add_argument("--subsample", type=positive_int, default=defaults.epoch_subsample,
+                       help="k: each epoch fits every k-th training window, the offset "
+                            "rotating by epoch; 1 fits all of them every epoch (default: "
+                            f"{defaults.epoch_subsample})")
     train.add_argument("--cle-windows", choices=("contact", "all"),
                        default=defaults.cle_windows,
                        help="fit the CLE on the windows with contact only, or on all "
@@ -69,7 +75,8 @@ def cmd_train(args) -> int:
 
         descriptor_config = load_system_config(args.system).sensors.descriptor
     config = TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
-                            lr=args.lr, num_threads=args.threads, cle_windows=args.cle_windows,
+                            lr=args.lr, num_threads=args.threads,
+                            epoch_subsample=args.subsample, cle_windows=args.cle_windows,
                             progress=not args.no_progress)
     result = train_from_dataset(args.data, args.out, args.descriptor, config, descriptor_config)
     m = result.metrics
@@ -77,6 +84,11 @@ def cmd_train(args) -> int:
           f"CLE RMSE {m['cle_rmse_m'] * 100:.2f} cm (epoch {m['cle_best_epoch'] + 1}), "
           f"CTE accuracy {m['cte_accuracy'] * 100:.2f} % (epoch {m['cte_best_epoch'] + 1}), "
           f"contact presence accuracy {m['presence_accuracy'] * 100:.2f} %")
+    for kind, other in m.get("by_descriptor", {}).items():
+        print(f"  {kind} validation windows ({other['windows']}): CLE RMSE "
+              f"{other['cle_rmse_m'] * 100:.2f} cm, CTE accuracy "
+              f"{other['cte_accuracy'] * 100:.2f} %, presence accuracy "
+              f"{other['presence_accuracy'] * 100:.2f} %")
     print(f"wrote {args.out / 'model.json'}, {args.out / 'cle.pt'}, {args.out / 'cte.pt'}, "
           f"{args.out / 'training_curves.png'}")
     return 0

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch  # noqa: E402  (after pydrake, which drake_push imports)
+from torch import nn  # noqa: E402
 
 from drake_push.perception.models import (
     CLASS_NAMES,
@@ -39,10 +41,9 @@ from drake_push.perception.models import (
 )
 from drake_push.sensing.descriptor import DescriptorConfig
 
-import torch  # noqa: E402  (after pydrake, which drake_push imports)
-from torch import nn  # noqa: E402
-
 CLE_WINDOWS = ("contact", "all")
+SUMMARY_METRICS = ("cle_rmse_m", "cte_accuracy", "presence_accuracy", "windows")
+"""The validation metrics reported per descriptor in `metrics["by_descriptor"]`."""
 
 
 @dataclass
@@ -57,8 +58,13 @@ class TrainingConfig:
     """Windows per mini-batch (not published; 256 keeps an epoch of ~10⁵ windows ≈ 10 s)."""
     seed: int = 0
     """Seeds the weight initialisation and the batch shuffling."""
-    num_threads: int = 1
-    """torch intra-op threads while training; 1 makes runs reproducible across machines
+    epoch_subsample: int = 3
+    """k: epoch e fits the training windows whose index is e mod k (adjacent windows overlap in
+    19 of 20 descriptors, so each epoch sees every trial at 3.3 Hz and every k epochs see
+    every window) and selects on every k-th validation window; the final metrics use all of
+    them. 1 is the plain recipe (≈ 3x slower)."""
+    num_threads: int = 2
+    """torch intra-op threads while training; runs are reproducible for a fixed thread count
     (0 leaves torch's setting)."""
     hidden_size: int = 32
     num_layers: int = 2
@@ -68,7 +74,7 @@ class TrainingConfig:
     """Show a tqdm bar per network, one tick per epoch, with the losses."""
 
     def validate(self) -> "TrainingConfig":
-        for name in ("epochs", "batch_size", "hidden_size", "num_layers"):
+        for name in ("epochs", "batch_size", "hidden_size", "num_layers", "epoch_subsample"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"TrainingConfig.{name} must be a positive integer, got "
@@ -212,7 +218,8 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
     rng = np.random.default_rng(config.seed)
     history = NetworkHistory()
     best_state, best = None, math.inf
-    n = len(X_train)
+    k = config.epoch_subsample
+    X_val, y_val = X_val[::k], y_val[::k]
     bar = None
     if config.progress:
         from tqdm import tqdm
@@ -221,7 +228,11 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
     try:
         for epoch in range(config.epochs):
             net.train()
-            order = torch.from_numpy(rng.permutation(n))
+            subset = np.arange(epoch % k, len(X_train), k)
+            if subset.size == 0:  # fewer than k windows
+                subset = np.arange(len(X_train))
+            n = subset.size
+            order = torch.from_numpy(subset[rng.permutation(n)])
             total = 0.0
             for start in range(0, n, config.batch_size):
                 index = order[start:start + config.batch_size]
@@ -309,7 +320,7 @@ def train_cpm(X_train, l_train, type_train, X_val, l_val, type_val,
     wall_time = time.perf_counter() - start
 
     settings = {"epochs": config.epochs, "lr": config.lr, "batch_size": config.batch_size,
-                "seed": config.seed, "num_threads": config.num_threads,
+                "epoch_subsample": config.epoch_subsample, "seed": config.seed, "num_threads": config.num_threads,
                 "hidden_size": config.hidden_size, "num_layers": config.num_layers,
                 "cle_windows": config.cle_windows, "optimizer": "Adam",
                 "cle_loss": "MSE on min-max scaled l", "cte_loss": "cross-entropy",
@@ -428,6 +439,17 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
     result = train_cpm(*(arrays[f"{key}/{name}_{split}"] for split in ("train", "val")
                          for name in ("X", "l", "type")),
                        config=config, descriptor=spec, data=provenance)
+    # The same model on the validation windows of the dataset's other descriptors (the paper
+    # puts the LiDAR-trained CPM behind the RGB-D descriptor without retraining).
+    by_descriptor = {kind: {k: result.metrics[k] for k in SUMMARY_METRICS}}
+    for other in metadata.get("descriptor_keys", []):
+        other_kind = other[: -len("_descriptor")]
+        if other != key and f"{other}/X_val" in arrays and other_kind not in by_descriptor \
+                and arrays[f"{other}/X_val"].shape[1:] == arrays[f"{key}/X_val"].shape[1:]:
+            metrics = evaluate_cpm(result.model, *(arrays[f"{other}/{name}_val"]
+                                                   for name in ("X", "l", "type")))
+            by_descriptor[other_kind] = {k: metrics[k] for k in SUMMARY_METRICS}
+    result.metrics["by_descriptor"] = by_descriptor
     save_cpm(result.model, model_dir)
     if curves:
         plot_training_curves(result.cle_history, result.cte_history,
