@@ -146,11 +146,13 @@ def make_parser() -> argparse.ArgumentParser:
 
     from drake_push.experiments.campaign_cli import add_campaign_commands
     from drake_push.experiments.reproduce import add_reproduce_commands
+    from drake_push.experiments.robustness import add_robustness_command
     from drake_push.perception.train_cli import add_train_command
 
     add_campaign_commands(commands)
     add_train_command(commands)
     add_reproduce_commands(commands)
+    add_robustness_command(commands)
     return parser
 
 

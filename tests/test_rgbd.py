@@ -4,6 +4,7 @@ Closed-form references: analytic ray casts (`rendering.raycast`) through every p
 camera against the scene's boxes, cylinders and floor.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -26,6 +27,7 @@ from drake_push.sensing.rendering import (
 from drake_push.sensing.rgbd import (
     RgbdCameraConfig,
     add_rgbd_camera,
+    depth_hole_mask,
     depth_noise_sigma,
     noisy_depth,
 )
@@ -81,6 +83,8 @@ def test_default_mode_and_intrinsics_from_the_published_fov():
     (dict(depth_noise_scale=-1.0), "rgbd.depth_noise_scale"),
     (dict(period=-0.1), "rgbd.period"),
     (dict(render_color=1), "rgbd.render_color"),
+    (dict(hole_probability=1.5), "rgbd.hole_probability"),
+    (dict(hole_block_px=0), "rgbd.hole_block_px"),
     (dict(mount=SensorMount(rpy_deg=[0.0, float("nan"), 0.0])), r"rgbd.mount.rpy_deg\[1\]"),
 ])
 def test_config_validate_names_the_field(overrides, message):
@@ -268,3 +272,32 @@ def test_merge_intervals_and_ray_box_intervals():
     got[intervals.index] = intervals.contains(t[intervals.index])
     np.testing.assert_array_equal(got, inside)
     assert inside.sum() > 50 and intervals.lo.shape[1] == 2  # disjoint boxes along some rays
+
+
+def test_depth_hole_mask_blocks_and_rate():
+    rng = np.random.default_rng(0)
+    mask = depth_hole_mask((144, 256), rng, 0.3, 8)
+    assert mask.shape == (144, 256)
+    blocks = mask.reshape(18, 8, 32, 8)
+    # each 8 x 8 block is all hole or all valid
+    assert np.all(blocks.all(axis=(1, 3)) == blocks.any(axis=(1, 3)))
+    assert abs(mask.mean() - 0.3) < 0.05  # 576 blocks: 3 sigma ~ 0.057
+    assert not depth_hole_mask((10, 10), rng, 0.0, 8).any()
+    assert depth_hole_mask((10, 13), rng, 1.0, 4).all()
+
+
+def test_holes_blank_the_depth_with_the_frame_seed(box_scene):
+    _, context, world, camera = box_scene
+    qo = camera.query_object_input.Eval(camera.GetMyContextFromRoot(context))
+    original = camera.config
+    camera._config = dataclasses.replace(original, hole_probability=0.3, depth_noise_scale=0.0)
+    try:
+        _, depth, _ = camera.render(qo, camera.frame_generator(5))
+        _, again, _ = camera.render(qo, camera.frame_generator(5))
+        _, clean, _ = camera.render(qo, None)
+    finally:
+        camera._config = original
+    holes = (depth == 0) & (clean > 0)
+    assert 0.2 < holes.mean() < 0.4
+    np.testing.assert_array_equal(depth, again)  # same frame seed, same holes
+    np.testing.assert_array_equal(depth[~holes], clean[~holes])

@@ -113,10 +113,10 @@ def _check_same_model(out: Path, model: dict) -> None:
 
 def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
              progress: bool = True, overrides=(), retry_errors: bool = False,
-             specs=None, command: str | None = None):
+             specs=None, command: str | None = None, condition: str | None = None):
     """Runs `system` on the preset `campaign` (or the given `specs`) into the folder `out`,
-    with the CPM of `model_dir` (default: the system's), and writes out/evaluation.json.
-    Returns the campaign's CampaignReport."""
+    with the CPM of `model_dir` (default: the system's), and writes out/evaluation.json
+    (`condition` names it; default `condition_name`). Returns the campaign's CampaignReport."""
     from drake_push.experiments.system import load_system_config
 
     if campaign not in PRESETS and specs is None:
@@ -145,7 +145,8 @@ def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
             previous = json.loads(path.read_text())
         except ValueError:
             previous = {}
-    record = {"condition": condition_name(config.contact_source, campaign), "system": system,
+    record = {"condition": condition or condition_name(config.contact_source, campaign),
+              "system": system,
               "contact_source": config.contact_source, "campaign": campaign,
               "trials": report.total, "finished": report.finished,
               "successes": report.successes, "errors": report.errors, "model": model,

@@ -115,18 +115,35 @@ class SystemConfig:
             self.cpm.validate()
 
 
+def _section_fields(schema) -> list[str] | None:
+    """Field names of a config section type (a dataclass or a pydrake config struct such as
+    MultibodyPlantConfig), else None."""
+    if dataclasses.is_dataclass(schema):
+        return [f.name for f in dataclasses.fields(schema)]
+    fields = getattr(schema, "__fields__", None)
+    if isinstance(fields, tuple) and all(hasattr(f, "name") for f in fields):
+        return [f.name for f in fields]
+    return None
+
+
 def _unknown_keys(data, schema, prefix: str = "") -> list[str]:
-    """Dotted names of the keys of `data` that are not fields of the dataclass `schema`, each
-    with the fields it could have meant."""
-    if not (isinstance(data, dict) and dataclasses.is_dataclass(schema)):
+    """Problems with the keys of `data` against the dataclass `schema`: dotted names of keys
+    that are not fields (each with the fields it could have meant), and sections given as
+    something other than a mapping (which the typed loader would only assert on)."""
+    if not dataclasses.is_dataclass(schema):
         return []
     fields = {f.name: f for f in dataclasses.fields(schema)}
     problems = []
     for key, value in data.items():
         if key not in fields:
-            problems.append(f"{prefix}{key} (known in {schema.__name__}: "
+            problems.append(f"unknown key {prefix}{key} (known in {schema.__name__}: "
                             f"{', '.join(fields)})")
-        else:
+            continue
+        section = _section_fields(fields[key].type)
+        if section is not None and not isinstance(value, dict):
+            problems.append(f"{prefix}{key} must be a mapping of {fields[key].type.__name__} "
+                            f"fields ({', '.join(section)}), got {value!r}")
+        elif isinstance(value, dict):
             problems += _unknown_keys(value, fields[key].type, f"{prefix}{key}.")
     return problems
 
@@ -147,11 +164,16 @@ def load_system_config(name_or_path: str | Path) -> SystemConfig:
     elif not path.is_file():
         raise ValueError(f"system file {str(path)!r} does not exist")
     try:
-        unknown = _unknown_keys(yaml_load_file(str(path)) or {}, SystemConfig)
+        data = yaml_load_file(str(path))
     except Exception as error:  # PyYAML's parser errors share no base class with ours
         raise ValueError(f"invalid system file {path}: {error}".replace("\n", " ")) from None
-    if unknown:
-        raise ValueError(f"invalid system file {path}: unknown key {'; '.join(unknown)}")
+    if not isinstance(data, dict):
+        raise ValueError(f"invalid system file {path}: expected a mapping of SystemConfig "
+                         f"fields ({', '.join(f.name for f in dataclasses.fields(SystemConfig))})"
+                         f", got {'an empty file' if data is None else repr(data)}")
+    problems = _unknown_keys(data, SystemConfig)
+    if problems:
+        raise ValueError(f"invalid system file {path}: {'; '.join(problems)}")
     try:
         config = yaml_load_typed(schema=SystemConfig, filename=str(path),
                                  defaults=SystemConfig())
@@ -245,7 +267,11 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
 
     With `meshcat`, a MeshcatVisualizer is added (for live viewing or a recorded replay).
     """
-    target = np.asarray(target, dtype=float)
+    try:
+        target = np.asarray(target, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"target must be two finite numbers [x, y] in metres, got "
+                         f"{target!r}") from None
     if target.shape != (2,) or not np.all(np.isfinite(target)):
         raise ValueError(f"target must be two finite numbers [x, y] in metres, got "
                          f"{target.tolist()}")

@@ -127,8 +127,13 @@ class RgbdCameraConfig:
     render_label: bool = False
     """Render the label image (`label_image` port: ground-truth segmentation, one more render
     costing about as much as the depth pass)."""
+    hole_probability: float = 0.0
+    """Probability that each `hole_block_px`-square block of the depth image is a stereo hole
+    in a frame (depth 0: no match, as the D435i reports it); 0 disables holes."""
+    hole_block_px: int = 8
+    """Side of a hole block (px)."""
     seed: int = 0
-    """Seed of the depth noise: frame k draws from numpy's default_rng((seed, k))."""
+    """Seed of the depth noise and holes: frame k draws from numpy's default_rng((seed, k))."""
 
     def validate(self) -> "RgbdCameraConfig":
         for name in ("period", "offset", "hfov_deg", "vfov_deg", "max_depth",
@@ -158,6 +163,12 @@ class RgbdCameraConfig:
                    f"rgbd.{name} must be true or false, got {getattr(self, name)!r}")
         check(isinstance(self.seed, int) and self.seed >= 0,
                f"rgbd.seed must be a non-negative integer, got {self.seed!r}")
+        check_finite("rgbd.hole_probability", self.hole_probability)
+        check(0 <= self.hole_probability <= 1,
+               f"rgbd.hole_probability must be in [0, 1], got {self.hole_probability}")
+        check(isinstance(self.hole_block_px, int) and not isinstance(self.hole_block_px, bool)
+               and self.hole_block_px >= 1,
+               f"rgbd.hole_block_px must be a positive integer, got {self.hole_block_px!r}")
         return self
 
     @property
@@ -206,6 +217,16 @@ def noisy_depth(depth: np.ndarray, focal_px: float, rng: np.random.Generator | N
         out[out < min_depth] = 0.0
         out[out > max_depth] = np.inf
     return out
+
+
+def depth_hole_mask(shape, rng: np.random.Generator, probability: float,
+                    block_px: int = 8) -> np.ndarray:
+    """(H, W) bool mask of stereo holes: each block_px-square block (the last ones cut at the
+    border) is a hole with `probability`, drawn from `rng`."""
+    height, width = shape
+    rows, cols = -(-height // block_px), -(-width // block_px)
+    blocks = rng.random((rows, cols)) < probability
+    return np.repeat(np.repeat(blocks, block_px, axis=0), block_px, axis=1)[:height, :width]
 
 
 class RgbdCamera(LeafSystem):
@@ -262,7 +283,8 @@ class RgbdCamera(LeafSystem):
 
     def render_images(self, query_object: QueryObject, rng: np.random.Generator | None = None):
         """(ImageRgba8U or None, ImageDepth32F, ImageLabel16I or None) of one frame (colour and
-        label only if configured); the depth noise is drawn from `rng` (noise-free if None)."""
+        label only if configured); the depth noise and holes are drawn from `rng` (none if
+        None)."""
         cfg = self._config
         frame, X_PC = self._parent_frame_id, self._X_PC
         color = (query_object.RenderColorImage(self._color_camera, frame, X_PC)
@@ -272,6 +294,8 @@ class RgbdCamera(LeafSystem):
         noisy_depth(z, self.K[0, 0], rng, cfg.depth_noise_scale if rng is not None else 0.0,
                     cfg.subpixel_rms, cfg.baseline, cfg.effective_min_depth, cfg.max_depth,
                     out=z)
+        if rng is not None and cfg.hole_probability > 0:
+            z[depth_hole_mask(z.shape, rng, cfg.hole_probability, cfg.hole_block_px)] = 0.0
         label = (query_object.RenderLabelImage(self._color_camera, frame, X_PC)
                  if cfg.render_label else None)
         return color, depth, label

@@ -1,0 +1,84 @@
+"""The sensor-fault sweep: its settings, its table and plot from recorded trials, and one tiny
+real run (a short trial per setting) through the command line."""
+
+import json
+
+import pytest
+
+from drake_push.cli import main
+from drake_push.experiments.campaign import TrialSpec
+from drake_push.experiments.robustness import (
+    FaultSetting,
+    fault_settings,
+    setting_row,
+    sweep_markdown,
+    sweep_trials,
+    write_sweep,
+)
+from drake_push.experiments.store import TrialStore
+from drake_push.experiments.trial import TrialResult, TrialSummary
+
+
+def test_settings_grid_and_overrides():
+    settings = fault_settings((0, 2), (0, 10), (30,))
+    assert [s.label for s in settings] == [
+        "LiDAR σ 0 cm, dropout 0 %", "LiDAR σ 0 cm, dropout 10 %",
+        "LiDAR σ 2 cm, dropout 0 %", "LiDAR σ 2 cm, dropout 10 %", "RGB-D holes 30 %"]
+    assert dict(settings[3].overrides) == {"sensors.lidar.range_noise": 0.02,
+                                           "sensors.lidar.dropout_probability": 0.10}
+    assert dict(settings[4].overrides) == {"sensors.rgbd.hole_probability": 0.30}
+    assert len({s.slug for s in settings}) == len(settings)
+    assert [s.system for s in fault_settings((), (0, 10), ())] == []  # no σ: no LiDAR
+    assert len(sweep_trials()) == 72  # the paper-nt grid
+
+
+@pytest.mark.parametrize("bad, match", [((-1,), "--noise-cm values must be in"),
+                                        ((float("nan"),), "--noise-cm values must be in")])
+def test_bad_values_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        fault_settings(bad, (0,), ())
+
+
+def _summary(success, success_estimated, l_rmse=0.02):
+    return TrialSummary(system="lidar", object="box", friction=[0.3, 0.35], target=[2.5, 0.0],
+                        success=success, end_reason="stopped" if success_estimated else "timeout",
+                        min_distance=0.04, min_distance_time=50.0, mean_abs_l=0.05,
+                        swept_angle_norm=0.01, sim_time=60.0, wall_time=6.0,
+                        real_time_factor=10.0, l_rmse=l_rmse, presence_accuracy=0.9,
+                        type_accuracy=0.8, success_estimated=success_estimated)
+
+
+def test_rows_table_goal_and_plot_from_recorded_trials(tmp_path):
+    setting = fault_settings((2,), (10,), ())[0]
+    folder = tmp_path / setting.slug
+    store = TrialStore(folder)
+    verdicts = [(True, True), (False, True), (True, True), (False, False)]
+    for i, (true, paper) in enumerate(verdicts):
+        spec = TrialSpec("lidar", "box", "mu1", (2.5, float(i)), overrides=setting.overrides)
+        store.add(spec, TrialResult(summary=_summary(true, paper, l_rmse=0.01 * (i + 1))))
+    row = setting_row(setting, folder)
+    assert (row["trials"], row["successes"], row["successes_true"]) == (4, 3, 2)
+    assert row["success_rate"] == pytest.approx(0.75)
+    assert row["l_rmse_m"] == pytest.approx(0.025)  # mean of 1, 2, 3, 4 cm
+    text = sweep_markdown([row])
+    assert "| LiDAR σ 2 cm, dropout 10 % | 4 | 3/4 = 75.0 % | 2/4 = 50.0 % | 2.50 |" in text
+    assert "missed, 75.0 % over 4 trials" in text
+    holes = FaultSetting("rgbd", "RGB-D holes 10 %", "rgbd-holes10", (), holes_percent=10.0)
+    rows = [row, {**row, "label": holes.label, "system": "rgbd", "holes_percent": 10.0}]
+    write_sweep(tmp_path, rows)
+    assert (tmp_path / "robustness.png").read_bytes()[:4] == b"\x89PNG"
+    assert json.loads((tmp_path / "robustness.json").read_text())[0]["successes"] == 3
+
+
+def test_tiny_sweep_runs_through_the_command_line(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["robustness", "--out", str(out), "--noise-cm", "3", "--dropout", "30",
+                 "--rgbd-holes", "30", "--objects", "box", "--frictions", "mu1",
+                 "--targets", "1,0", "--max-time", "4", "--workers", "2",
+                 "--no-progress"]) == 0
+    rows = json.loads((out / "robustness.json").read_text())
+    assert [(r["label"], r["trials"]) for r in rows] == [
+        ("LiDAR σ 3 cm, dropout 30 %", 1), ("RGB-D holes 30 %", 1)]
+    info = json.loads((out / "lidar-noise3cm-dropout30" / "evaluation.json").read_text())
+    assert info["condition"] == "LiDAR σ 3 cm, dropout 30 %"
+    assert "Sensor-fault sweep" in capsys.readouterr().out
