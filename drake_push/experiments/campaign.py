@@ -330,10 +330,21 @@ def load_campaign_file(path, system: str | None = None) -> list[TrialSpec]:
     """The specs of a campaign YAML file (CampaignFile); `system` replaces the file's."""
     from pydrake.common.yaml import yaml_load_typed
 
+    from pydrake.common.yaml import yaml_load_file
+
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"campaign file {str(path)!r} does not exist")
     try:
+        data = yaml_load_file(str(path))
+        # the typed loader would read `objects: box` as the list ['b', 'o', 'x']
+        for name in ("objects", "frictions", "targets", "seeds"):
+            value = data.get(name, []) if isinstance(data, dict) else []
+            if not isinstance(value, list):
+                raise ValueError(f"{name} must be a list, got {value!r}")
+        for target in data.get("targets", []) if isinstance(data, dict) else []:
+            if not isinstance(target, list):
+                raise ValueError(f"each target must be [x, y], got {target!r}")
         spec = yaml_load_typed(schema=CampaignFile, filename=str(path), defaults=CampaignFile())
     except Exception as error:  # PyYAML and the typed loader share no base class
         raise ValueError(f"invalid campaign file {path}: {error}".replace("\n", " ")) from None
@@ -685,6 +696,28 @@ def check_systems(specs) -> None:
 
     for system in sorted({spec.system for spec in specs}):
         load_system_config(system)
+
+
+def check_specs(specs) -> None:
+    """Builds the validated SystemConfig of each distinct (system, object, friction, overrides)
+    of `specs`, so that a bad object, friction set or override value is one clear ValueError
+    naming the trial before a campaign starts (`run_campaign` itself records such trials as
+    errors)."""
+    from drake_push.experiments.system import load_system_config
+    from drake_push.experiments.trial import configure
+
+    systems, seen = {}, set()
+    for spec in specs:
+        if (spec.system, spec.object, spec.friction, spec.overrides) in seen:
+            continue
+        seen.add((spec.system, spec.object, spec.friction, spec.overrides))
+        if spec.system not in systems:
+            systems[spec.system] = load_system_config(spec.system)
+        try:
+            config = configure(systems[spec.system], spec.object, spec.friction)
+            apply_overrides(config, spec.overrides).validate()
+        except ValueError as error:
+            raise ValueError(f"trial {spec.name}: {error}") from None
 
 
 def run_campaign(specs, out, executor=None, progress: bool = True,

@@ -21,6 +21,7 @@ from drake_push.experiments.campaign import (
     PRESETS,
     RECORD_SYSTEM,
     TARGET_SETS,
+    check_specs,
     grid_specs,
     load_campaign_file,
     make_executor,
@@ -195,6 +196,7 @@ def cmd_campaign(args) -> int:
     """Runs the campaign of `args`, prints the summary table; 1 if any trial had an error."""
     specs = specs_from_args(args)
     executor = make_executor(args.executor, args.workers, args.address)
+    check_specs(specs)
     report = run_campaign(specs, args.out, executor, progress=not args.no_progress,
                           retry_errors=args.retry_errors)
     for line in report.repairs:

@@ -42,8 +42,13 @@ class TrialRecord:
 
 
 def _summary_from_dict(data: dict) -> TrialSummary:
+    if not isinstance(data, dict):
+        raise ValueError(f"the summary must be a JSON object, got {type(data).__name__}")
     known = {f.name for f in dataclasses.fields(TrialSummary)}
-    return TrialSummary(**{k: v for k, v in data.items() if k in known})
+    try:
+        return TrialSummary(**{k: v for k, v in data.items() if k in known})
+    except TypeError as error:  # missing fields
+        raise ValueError(f"incomplete summary: {error}") from None
 
 
 def write_trial(path, spec: TrialSpec, result: TrialResult) -> Path:
@@ -76,7 +81,7 @@ def read_trial(path, series: bool = True, keys=None) -> tuple[TrialSpec, TrialRe
                       if series and name not in _RESERVED and (keys is None or name in keys)}
     except FileNotFoundError:
         raise ValueError(f"trial file {str(path)!r} does not exist") from None
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as error:
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile, EOFError) as error:
         raise ValueError(f"{path} is not a readable trial file: {error}") from None
     return spec, TrialResult(summary=summary, series=arrays)
 
@@ -88,7 +93,8 @@ def load_trial(path) -> TrialResult:
 
 def read_manifest(root) -> list[dict]:
     """The parseable entries of DIR/manifest.jsonl in file order (a truncated or garbled line, as
-    a kill mid-append leaves, is skipped). Entries may repeat a key; the trial files decide."""
+    a kill mid-append leaves, or one without a string key, a spec and a summary, is skipped).
+    Entries may repeat a key; the trial files decide."""
     path = Path(root) / "manifest.jsonl"
     if not path.is_file():
         return []
@@ -98,7 +104,8 @@ def read_manifest(root) -> list[dict]:
             entry = json.loads(line)
         except ValueError:
             continue
-        if isinstance(entry, dict) and {"key", "spec", "summary"} <= set(entry):
+        if isinstance(entry, dict) and {"key", "spec", "summary"} <= set(entry) \
+                and isinstance(entry["key"], str):
             entries.append(entry)
     return entries
 

@@ -40,7 +40,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_push.sim.objects import resolve_object_model
+from drake_push.sim.objects import check_model_file, resolve_object_model
 from drake_push.validation import check, check_finite
 
 BUMPER_FACE_X = 0.30
@@ -52,6 +52,8 @@ TOP_PLATE_HEIGHT = 0.50
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 
 _CONTACT_APPROXIMATIONS = ("lagged", "similar", "sap", "tamsi")
+_CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
+_CONTACT_SURFACES = ("polygon", "triangle")
 
 
 @dataclass
@@ -161,6 +163,20 @@ class WorldConfig:
         check(self.plant.discrete_contact_approximation in _CONTACT_APPROXIMATIONS,
                f"plant.discrete_contact_approximation must be one of {_CONTACT_APPROXIMATIONS}, "
                f"got {self.plant.discrete_contact_approximation!r}")
+        # Drake throws a RuntimeError for these, or aborts the process for the last two.
+        check(self.plant.contact_model in _CONTACT_MODELS,
+              f"plant.contact_model must be one of {_CONTACT_MODELS}, got "
+              f"{self.plant.contact_model!r}")
+        check(self.plant.contact_surface_representation in _CONTACT_SURFACES,
+              f"plant.contact_surface_representation must be one of {_CONTACT_SURFACES}, got "
+              f"{self.plant.contact_surface_representation!r}")
+        for name in ("penetration_allowance", "stiction_tolerance"):
+            value = getattr(self.plant, name)
+            check_finite(f"plant.{name}", value)
+            check(value > 0, f"plant.{name} must be > 0, got {value}")
+        value = self.plant.sap_near_rigid_threshold
+        check_finite("plant.sap_near_rigid_threshold", value)
+        check(value >= 0, f"plant.sap_near_rigid_threshold must be >= 0, got {value}")
         self.friction.validate()
         self.placement.validate()
         for name in ("base_damping_linear", "base_damping_angular"):
@@ -249,11 +265,14 @@ def add_world(builder: DiagramBuilder, config: WorldConfig) -> World:
 
     (base,) = parser.AddModels(str(data_dir("urdf") / "omni_base.urdf"))
     parser.SetAutoRenaming(True)
+    check_model_file(object_path)
     try:
         (obj,) = parser.AddModels(str(object_path))
     except ValueError:
         raise ValueError(f"object model {object_path} must define exactly one model") from None
-    except RuntimeError as error:
+    except (RuntimeError, SystemExit) as error:
+        # pydrake turns some failed checks inside the parser (e.g. a shape of zero size that
+        # check_model_file does not know) into SystemExit, which would end the process.
         raise ValueError(f"cannot load object model {object_path}: {error}") from None
 
     mu_object, mu_ground, mu_bumper = solve_friction(config.friction)
