@@ -326,6 +326,34 @@ class CampaignFile:
     """dotted.path: value, applied to every trial's SystemConfig."""
 
 
+def _check_campaign_data(data) -> None:
+    """ValueError naming the field of a parsed campaign YAML whose value has the wrong type
+    (the typed loader would read `objects: box` as ['b', 'o', 'x'] and names no field)."""
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if not isinstance(data, dict):
+        raise ValueError(f"expected a mapping of CampaignFile fields "
+                         f"({', '.join(f.name for f in dataclasses.fields(CampaignFile))}), got "
+                         f"{'an empty file' if data is None else repr(data)}")
+    for name in ("objects", "frictions", "targets", "seeds"):
+        if not isinstance(data.get(name, []), list):
+            raise ValueError(f"{name} must be a list, got {data[name]!r}")
+    for target in data.get("targets", []):
+        if not (isinstance(target, list) and len(target) == 2 and all(map(number, target))):
+            raise ValueError(f"each target must be [x, y] (two numbers, m), got {target!r}")
+    for seed in data.get("seeds", []):
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise ValueError(f"seeds must be integers, got {seed!r}")
+    overrides = data.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise ValueError(f"overrides must be a mapping of dotted.path: value, got {overrides!r}")
+    for key, value in overrides.items():
+        if not isinstance(value, (bool, int, float, str)):
+            raise ValueError(f"override {key} must be a number, true/false or a string, got "
+                             f"{value!r}")
+
+
 def load_campaign_file(path, system: str | None = None) -> list[TrialSpec]:
     """The specs of a campaign YAML file (CampaignFile); `system` replaces the file's."""
     from pydrake.common.yaml import yaml_load_typed
@@ -336,15 +364,7 @@ def load_campaign_file(path, system: str | None = None) -> list[TrialSpec]:
     if not path.is_file():
         raise ValueError(f"campaign file {str(path)!r} does not exist")
     try:
-        data = yaml_load_file(str(path))
-        # the typed loader would read `objects: box` as the list ['b', 'o', 'x']
-        for name in ("objects", "frictions", "targets", "seeds"):
-            value = data.get(name, []) if isinstance(data, dict) else []
-            if not isinstance(value, list):
-                raise ValueError(f"{name} must be a list, got {value!r}")
-        for target in data.get("targets", []) if isinstance(data, dict) else []:
-            if not isinstance(target, list):
-                raise ValueError(f"each target must be [x, y], got {target!r}")
+        _check_campaign_data(yaml_load_file(str(path)))
         spec = yaml_load_typed(schema=CampaignFile, filename=str(path), defaults=CampaignFile())
     except Exception as error:  # PyYAML and the typed loader share no base class
         raise ValueError(f"invalid campaign file {path}: {error}".replace("\n", " ")) from None
@@ -352,10 +372,6 @@ def load_campaign_file(path, system: str | None = None) -> list[TrialSpec]:
     if not system:
         raise ValueError(f"campaign file {path} names no system: add 'system: NAME' or give "
                          "--system")
-    for target in spec.targets:
-        if len(target) != 2:
-            raise ValueError(f"invalid campaign file {path}: each target must be [x, y], got "
-                             f"{target}")
     return grid_specs(system, spec.objects, spec.frictions, [tuple(t) for t in spec.targets],
                       spec.seeds, tuple(spec.overrides.items()))
 

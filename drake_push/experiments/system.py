@@ -115,36 +115,48 @@ class SystemConfig:
             self.cpm.validate()
 
 
-def _section_fields(schema) -> list[str] | None:
-    """Field names of a config section type (a dataclass or a pydrake config struct such as
-    MultibodyPlantConfig), else None."""
+def _section_fields(schema) -> dict | None:
+    """{field name: type} of a config section type (a dataclass or a pydrake config struct
+    such as MultibodyPlantConfig), else None."""
     if dataclasses.is_dataclass(schema):
-        return [f.name for f in dataclasses.fields(schema)]
+        return {f.name: f.type for f in dataclasses.fields(schema)}
     fields = getattr(schema, "__fields__", None)
     if isinstance(fields, tuple) and all(hasattr(f, "name") for f in fields):
-        return [f.name for f in fields]
+        return {f.name: f.type for f in fields}
     return None
 
 
+_SCALARS = {float: ("a number", lambda v: isinstance(v, (int, float))),
+            int: ("an integer", lambda v: isinstance(v, int)),
+            bool: ("true or false", lambda v: isinstance(v, bool)),
+            str: ("a string", lambda v: isinstance(v, str))}
+"""What a scalar field of a system file must hold (the typed loader's own errors do not say
+which field)."""
+
+
 def _unknown_keys(data, schema, prefix: str = "") -> list[str]:
-    """Problems with the keys of `data` against the dataclass `schema`: dotted names of keys
-    that are not fields (each with the fields it could have meant), and sections given as
-    something other than a mapping (which the typed loader would only assert on)."""
-    if not dataclasses.is_dataclass(schema):
+    """Problems with the keys of `data` against the section type `schema`, each naming the
+    dotted key: keys that are not fields (with the fields it could have meant), sections given
+    as something other than a mapping and scalars of the wrong type."""
+    fields = _section_fields(schema)
+    if fields is None:
         return []
-    fields = {f.name: f for f in dataclasses.fields(schema)}
     problems = []
     for key, value in data.items():
+        kind = fields.get(key)
         if key not in fields:
             problems.append(f"unknown key {prefix}{key} (known in {schema.__name__}: "
                             f"{', '.join(fields)})")
-            continue
-        section = _section_fields(fields[key].type)
-        if section is not None and not isinstance(value, dict):
-            problems.append(f"{prefix}{key} must be a mapping of {fields[key].type.__name__} "
-                            f"fields ({', '.join(section)}), got {value!r}")
-        elif isinstance(value, dict):
-            problems += _unknown_keys(value, fields[key].type, f"{prefix}{key}.")
+        elif _section_fields(kind) is not None:
+            if isinstance(value, dict):
+                problems += _unknown_keys(value, kind, f"{prefix}{key}.")
+            else:
+                problems.append(f"{prefix}{key} must be a mapping of {kind.__name__} fields "
+                                f"({', '.join(_section_fields(kind))}), got {value!r}")
+        elif kind in _SCALARS:
+            expected, valid = _SCALARS[kind]
+            if not valid(value) or (kind is not bool and isinstance(value, bool)):
+                problems.append(f"{prefix}{key} must be {expected}, got {value!r}")
     return problems
 
 
@@ -267,14 +279,14 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
 
     With `meshcat`, a MeshcatVisualizer is added (for live viewing or a recorded replay).
     """
+    given = target
     try:
         target = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"target must be two finite numbers [x, y] in metres, got "
-                         f"{target!r}") from None
+        target = np.zeros(0)
     if target.shape != (2,) or not np.all(np.isfinite(target)):
         raise ValueError(f"target must be two finite numbers [x, y] in metres, got "
-                         f"{target.tolist()}")
+                         f"{given!r}")
     config.validate()
     builder = DiagramBuilder()
     world = add_world(builder, config.world)

@@ -184,7 +184,8 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     try:
         d = _field(sidecar, json_path, "descriptor")
         descriptor = DescriptorSpec(config=dict(_field(sidecar, json_path, "descriptor", "config")),
-                                    S=int(d["S"]), window=int(d["window"]), kind=str(d["kind"]))
+                                    S=int(d["S"]), window=int(d["window"]),
+                                    kind=str(d["kind"])).validate()
         input_scaler = MinMaxScaler.from_dict(_field(sidecar, json_path, "scalers", "input"))
         l_scaler = MinMaxScaler.from_dict(_field(sidecar, json_path, "scalers", "l"))
         arch = _field(sidecar, json_path, "architecture")
@@ -201,8 +202,11 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     if problem is not None:
         raise DescriptorMismatchError(f"the CPM in {model_dir} does not fit this system: "
                                       f"{problem}")
-    cle = ContactLocationEstimator(**sizes)
-    cte = ContactTypeEstimator(**sizes)
+    try:
+        cle = ContactLocationEstimator(**sizes)
+        cte = ContactTypeEstimator(**sizes)
+    except ValueError as error:
+        raise CheckpointError(f"{json_path}: bad architecture: {error}") from None
     _load_state(cle, model_dir, sidecar, "cle", json_path)
     _load_state(cte, model_dir, sidecar, "cte", json_path)
     metadata = {key: sidecar.get(key, {}) for key in ("data", "training", "metrics")}

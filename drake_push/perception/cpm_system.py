@@ -60,6 +60,8 @@ def push_descriptor(window: np.ndarray, count: int, descriptor) -> tuple[np.ndar
     descriptor = np.asarray(descriptor, dtype=np.float64)
     if descriptor.shape != window.shape[1:]:
         raise ValueError(f"descriptor must have shape {window.shape[1:]}, got {descriptor.shape}")
+    if not np.all(np.isfinite(descriptor)):
+        raise ValueError(f"descriptor must be finite (m), got {descriptor.tolist()}")
     out = np.empty_like(window)
     out[:-1] = window[1:]
     out[-1] = descriptor
@@ -113,7 +115,10 @@ class ContactPerceptionModule(LeafSystem):
         - contact_probabilities
 
     Input port:
-        descriptor: the S (12) proximity-vector norms (m) of the newest sensor frame.
+        descriptor: the S (12) proximity-vector norms (m) of the newest sensor frame. Drake
+            itself refuses a source of another size (a RuntimeError from
+            `DiagramBuilder.Connect` or `FixValue` naming both sizes); a NaN or inf descriptor
+            is a ValueError at the update (the descriptor functions never produce one).
     Output ports (discrete state, change only at the periodic update):
         contact: [type, l], the TactileSkin's convention: type 0 none / 1 point / 2 line from the
             argmax of the CTE; l the lateral contact position on the bumper in the base frame

@@ -9,6 +9,8 @@ Without contact l is defined as 0.0 m (the bumper's centre line, what the skin r
 """
 
 import json
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -27,12 +29,16 @@ def build_windows(series_list, descriptor_key: str, window: int = 20, names=None
     Returns X (N, window, S) float32 descriptors (oldest row first), l (N,) float32 in m and
     type (N,) int64, the labels being `series["contact"]` at each window's last step; l is
     L_WITHOUT_CONTACT (0.0) where type is 0. A series shorter than `window` gives no window.
-    `names` (one per series) name the trials in errors; a missing key is a ValueError.
+    `names` (one per series) name the trials in errors; a missing key, rows of other lengths,
+    a non-finite descriptor or a contact type other than 0, 1, 2 is a ValueError.
     """
     if not isinstance(window, int) or isinstance(window, bool) or window < 1:
         raise ValueError(f"window must be a positive integer (steps), got {window!r}")
     series_list = list(series_list)
     names = [f"series[{i}]" for i in range(len(series_list))] if names is None else list(names)
+    if len(names) != len(series_list):
+        raise ValueError(f"names must name each of the {len(series_list)} series, got "
+                         f"{len(names)} names")
     xs, ls, types, size = [], [], [], None
     for name, series in zip(names, series_list):
         for key in (descriptor_key, "contact"):
@@ -40,12 +46,25 @@ def build_windows(series_list, descriptor_key: str, window: int = 20, names=None
                 raise ValueError(f"trial {name} has no series {key!r} (it has "
                                  f"{', '.join(sorted(series)) or 'none'}); record it with a "
                                  f"system that produces {key!r}")
-        descriptors = np.asarray(series[descriptor_key], dtype=np.float32)
-        contact = np.asarray(series["contact"], dtype=float)
+        try:
+            descriptors = np.asarray(series[descriptor_key], dtype=np.float32)
+            contact = np.asarray(series["contact"], dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"trial {name}: {descriptor_key!r} and 'contact' must be numeric "
+                             "arrays") from None
         if descriptors.ndim != 2 or contact.ndim != 2 or contact.shape[1] != 2 \
                 or len(descriptors) != len(contact):
             raise ValueError(f"trial {name}: expected {descriptor_key!r} (N, S) and 'contact' "
                              f"(N, 2) of equal N, got {descriptors.shape} and {contact.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(descriptors), axis=1))
+        if bad.size:
+            raise ValueError(f"trial {name}: {descriptor_key!r} row {bad[0]} is not finite "
+                             f"({descriptors[bad[0]].tolist()})")
+        bad = np.flatnonzero(~np.isin(contact[:, 0], (0, 1, 2))
+                             | ((contact[:, 0] > 0) & ~np.isfinite(contact[:, 1])))
+        if bad.size:
+            raise ValueError(f"trial {name}: 'contact' row {bad[0]} is {contact[bad[0]].tolist()}"
+                             "; expected [type, l] with type 0, 1 or 2 and a finite l")
         if size is not None and descriptors.shape[1] != size:
             raise ValueError(f"trial {name}: {descriptor_key!r} has {descriptors.shape[1]} "
                              f"columns, the earlier trials {size}")
@@ -131,13 +150,40 @@ def build_dataset(train_dirs, val_dirs, out_file, descriptor_keys=DESCRIPTOR_KEY
 
 
 def load_dataset(path) -> tuple[dict, dict]:
-    """(arrays, metadata) of a dataset file written by `build_dataset`."""
+    """(arrays, metadata) of a dataset file written by `build_dataset`. A missing, truncated or
+    corrupt file, one without a JSON `metadata` object, or one whose arrays of a split disagree
+    in length (`K/X_split` against `K/l_split`, `K/type_split`, `K/trial_split`) is one
+    ValueError naming the file."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"dataset file {str(path)!r} does not exist")
-    with np.load(path, allow_pickle=False) as data:
-        if "metadata" not in data.files:
-            raise ValueError(f"{path} is not a drake-push dataset (no metadata entry)")
-        metadata = json.loads(str(data["metadata"][()]))
-        arrays = {name: data[name] for name in data.files if name != "metadata"}
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path} is not a drake-push dataset: not an .npz (zip) archive; the "
+                         "file is truncated or corrupt")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            text = str(data["metadata"][()]) if "metadata" in data.files else None
+            arrays = {name: data[name] for name in data.files if name != "metadata"}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+        raise ValueError(f"{path} is not a readable dataset file (truncated or corrupt): "
+                         f"{error}") from None
+    if text is None:
+        raise ValueError(f"{path} is not a drake-push dataset (no metadata entry)")
+    try:
+        metadata = json.loads(text)
+    except ValueError:
+        metadata = None
+    if not isinstance(metadata, dict):
+        raise ValueError(f"{path} is not a drake-push dataset: its metadata entry is not a JSON "
+                         f"object ({text[:60]!r})")
+    for name, x in arrays.items():
+        key, _, entry = name.rpartition("/")
+        if not entry.startswith("X_"):
+            continue
+        for label in ("l", "type", "trial"):
+            other = arrays.get(f"{key}/{label}_{entry[2:]}")
+            if other is not None and np.shape(other)[:1] != np.shape(x)[:1]:
+                raise ValueError(f"{path} is inconsistent: {key}/{label}_{entry[2:]} has shape "
+                                 f"{np.shape(other)} but {name} has {np.shape(x)} (one label "
+                                 "per window expected)")
     return arrays, metadata

@@ -190,6 +190,24 @@ class DescriptorSpec:
         """The `DescriptorConfig` of this spec."""
         return DescriptorConfig(**self.config)
 
+    def validate(self) -> "DescriptorSpec":
+        """Raise ValueError naming the first bad field (the config's fields and bounds, S equal
+        to the config's, a positive window, a known kind); return self when valid."""
+        known = {f.name for f in dataclasses.fields(DescriptorConfig)}
+        if not isinstance(self.config, dict) or not set(self.config) <= known:
+            raise ValueError(f"descriptor.config must hold DescriptorConfig fields "
+                             f"({', '.join(sorted(known))}), got {self.config!r}")
+        config = self.descriptor_config().validate()
+        if self.S != config.S:
+            raise ValueError(f"descriptor.S = {self.S!r} but its config has S = {config.S}")
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
+            raise ValueError(f"descriptor.window must be a positive integer, got "
+                             f"{self.window!r}")
+        if self.kind not in DESCRIPTOR_KINDS:
+            raise ValueError(f"descriptor.kind must be one of {DESCRIPTOR_KINDS}, got "
+                             f"{self.kind!r}")
+        return self
+
     def to_dict(self) -> dict:
         return {"config": dict(self.config), "S": self.S, "window": self.window,
                 "kind": self.kind}
@@ -278,15 +296,27 @@ def contact_from_outputs(logits, l_scaled, l_scaler: MinMaxScaler):
 def predict_windows(model: CpmModel, windows, batch_size: int = 4096):
     """Raw windows (N, T, S) or one window (T, S) (m, oldest first) -> (contact [type, l]
     (N, 2), probabilities (N, 3), raw l̂ (N,) in m before zeroing for type none); one window
-    gives the leading axis dropped. Runs both networks under torch.no_grad."""
-    windows = np.asarray(windows)
+    gives the leading axis dropped. Runs both networks under torch.no_grad. T and S must be the
+    model's (`model.descriptor.window`, `.S`) and every value finite, else ValueError."""
+    S, T = model.descriptor.S, model.descriptor.window
+    try:
+        windows = np.asarray(windows)
+    except ValueError:  # ragged
+        windows = np.asarray(None)
+    if windows.dtype.kind not in "biuf":
+        raise ValueError(f"windows must be a numeric array of shape (N, T, {S}) or (T, {S}) "
+                         f"with T = {T}, got {windows.dtype} data")
     single = windows.ndim == 2
     if single:
         windows = windows[None]
-    S = model.descriptor.S
-    if windows.ndim != 3 or windows.shape[2] != S:
-        raise ValueError(f"windows must have shape (N, T, {S}) or (T, {S}), got "
+    if windows.ndim != 3 or windows.shape[1:] != (T, S):
+        raise ValueError(f"windows must have shape (N, T, {S}) or (T, {S}) with T = {T} (the "
+                         f"model's window), got "
                          f"{np.shape(windows) if not single else windows.shape[1:]}")
+    if not np.all(np.isfinite(windows)):
+        index = tuple(int(i) for i in np.argwhere(~np.isfinite(windows))[0])
+        raise ValueError(f"windows must be finite, got {windows[index]} at (window, step, "
+                         f"column) {index if not single else index[1:]}")
     scaled = scale_windows(windows, model.input_scaler)
     logits, l_scaled = [], []
     with torch.no_grad():

@@ -11,6 +11,15 @@ R, then per column the minimum x. Either way the descriptor is ||P_end_s - P_sta
 P_start_s the centre of the column's first cell, and an empty column reads x_max.
 
 Cell edges are half-open, a_m <= x < a_{m+1}: a point on an edge belongs to the higher cell.
+
+Bad clouds, the same in every function that takes one (`roi_filter`, `voxel_occupancy`,
+`proximity_vectors`, `proximity_descriptor`, `edge_vectors`, `edge_descriptor`): points with
+a NaN or inf coordinate are dropped (they lie in no cell; a Drake PointCloud marks missing
+returns that way) and a cloud with no point in the ROI, N = 0 included, gives the empty
+descriptor (`DescriptorConfig.empty_descriptor`, every column x_max), an all-zero occupancy
+and an empty ROI: a degraded result, not an error. Anything but an (N, 3) array of numbers (or
+a PointCloud) is a ValueError naming the shape it got
+(`transform_points` checks the shape too but passes NaN rows through).
 """
 
 import functools
@@ -94,11 +103,19 @@ def _config(cfg: DescriptorConfig | None) -> DescriptorConfig:
     return DescriptorConfig() if cfg is None else cfg
 
 
+def _not_numeric(points) -> ValueError:
+    return ValueError(f"points must have shape (N, 3) and hold numbers, got a "
+                      f"{type(points).__name__} that is ragged or not numeric")
+
+
 def _as_points(points) -> np.ndarray:
     """(N, 3) float array from an array-like or a Drake PointCloud (xyzs() is 3 x N)."""
     if hasattr(points, "xyzs"):
         points = points.xyzs().T
-    arr = np.asarray(points, dtype=float)
+    try:
+        arr = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise _not_numeric(points) from None
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {arr.shape}")
     return arr
@@ -112,9 +129,12 @@ def _columns(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if xyz.ndim != 2 or xyz.shape[0] != 3:
             raise ValueError(f"points.xyzs() must have shape (3, N), got {xyz.shape}")
         return xyz[0], xyz[1], xyz[2]
-    arr = np.asarray(points)
-    if arr.dtype != np.float32 and arr.dtype != np.float64:
-        arr = arr.astype(float)
+    try:
+        arr = np.asarray(points)
+        if arr.dtype != np.float32 and arr.dtype != np.float64:
+            arr = arr.astype(float)
+    except (TypeError, ValueError):
+        raise _not_numeric(points) from None
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {arr.shape}")
     return arr[:, 0], arr[:, 1], arr[:, 2]
@@ -197,7 +217,8 @@ def roi_filter(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
 
 
 def voxel_occupancy(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
-    """(M, S) int point counts of the voxel grid V_{m,s} for an (N, 3) base-frame cloud."""
+    """(M, S) int point counts of the voxel grid V_{m,s} for an (N, 3) base-frame cloud (NaN /
+    inf rows dropped; no point in the ROI: all zeros)."""
     cfg = _config(cfg)
     m, s = _cell_indices(*_roi_xy(points, cfg), cfg)
     counts = np.bincount(m * cfg.S + s, minlength=cfg.M * cfg.S)
@@ -239,7 +260,10 @@ def _norms(end_x: np.ndarray, cfg: DescriptorConfig) -> np.ndarray:
 
 
 def proximity_descriptor(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
-    """(S,) norms ||P_end_s - P_start_s|| (m) of an (N, 3) base-frame LiDAR cloud (LiDAR path)."""
+    """(S,) norms ||P_end_s - P_start_s|| (m) of an (N, 3) base-frame LiDAR cloud (LiDAR path).
+
+    NaN / inf rows are dropped; no point in the ROI gives `cfg.empty_descriptor()`; another
+    shape is a ValueError."""
     cfg = _config(cfg)
     return _norms(proximity_vectors(points, cfg), cfg)
 
@@ -256,7 +280,10 @@ def edge_vectors(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
 
 
 def edge_descriptor(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
-    """(S,) norms (m) from (N, 3) base-frame edge points: end x = min x per column (RGB-D path)."""
+    """(S,) norms (m) from (N, 3) base-frame edge points: end x = min x per column (RGB-D path).
+
+    NaN / inf rows are dropped; no point in the ROI gives `cfg.empty_descriptor()`; another
+    shape is a ValueError."""
     cfg = _config(cfg)
     return _norms(edge_vectors(points, cfg), cfg)
 
