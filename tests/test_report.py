@@ -295,3 +295,17 @@ def test_bad_folders(folders, tmp_path):
         and "'contact sensor'" in message
     with pytest.raises(ValueError, match="at least one"):
         R.load_evaluations([])
+
+
+def test_closeness_table_counts_errors_as_not_reaching(evaluations):
+    rows = {row[0]: row for row in R.closeness_rows(evaluations)}
+    # LiDAR NT: four trials came to 0.03 m, the error trial never did
+    nt = rows["LiDAR NT"]
+    assert nt[1:4] == ["5", "0.030", "0.030"]
+    assert nt[4] == "4/5 = 80.0 %" and nt[7] == "4/5 = 80.0 %"
+    tactile = R.closeness_rows([e for e in evaluations if e.condition == "contact sensor"])[0]
+    # of the 12 contact-sensor trials one timed out 0.07 m short (within 7.5 cm, not 5 or 6)
+    # and one was a simulation error (never within any)
+    assert tactile[1] == "12"
+    assert tactile[4] == tactile[5] == "10/12 = 83.3 %"
+    assert tactile[6] == tactile[7] == "11/12 = 91.7 %"

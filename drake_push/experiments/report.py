@@ -1013,6 +1013,35 @@ def header_markdown(evaluations) -> str:
     return "\n".join(lines)
 
 
+CLOSENESS_LEVELS_M = (0.05, 0.06, 0.075, 0.10)
+"""Distances (m) at which the share of trials whose true contact point came that close is
+tabled: the paper's 5 cm and looser."""
+
+
+def closeness_rows(evaluations) -> list[list[str]]:
+    """Per condition: the median and 90th percentile of the closest true contact-to-target
+    distance, and the share of trials that came within each of CLOSENESS_LEVELS_M (error
+    trials count as not reaching)."""
+    rows = []
+    for e in evaluations:
+        distances = np.array([t.summary.min_distance if not t.error else np.inf
+                              for t in e.trials], dtype=float)
+        distances = np.where(np.isnan(distances), np.inf, distances)
+        finite = distances[np.isfinite(distances)]
+        median, p90 = ((f"{np.median(finite):.3f}", f"{np.percentile(finite, 90):.3f}")
+                       if finite.size else ("–", "–"))
+        shares = [f"{np.sum(distances < level)}/{len(distances)} = "
+                  f"{100 * np.mean(distances < level):.1f} %" for level in CLOSENESS_LEVELS_M]
+        rows.append([e.condition, str(len(distances)), median, p90, *shares])
+    return rows
+
+
+def closeness_markdown(evaluations) -> str:
+    header = ["condition", "trials", "median (m)", "90th pct (m)",
+              *[f"< {100 * level:g} cm" for level in CLOSENESS_LEVELS_M]]
+    return markdown_table(header, closeness_rows(evaluations))
+
+
 def report_markdown(evaluations, tests, figures: dict) -> str:
     """The text of report.md; `figures` maps "metrics" and (condition, "min_distance" |
     "paths") to the figure files (linked relative to report.md)."""
@@ -1029,7 +1058,13 @@ def report_markdown(evaluations, tests, figures: dict) -> str:
                 success_table_markdown(evaluations, "paper"), "",
                 ("Judged by the true contact point (`success`: the skin's contact point came "
                  "within 5 cm of the target), paper values as above:"), "",
-                success_table_markdown(evaluations, "true"), ""]
+                success_table_markdown(evaluations, "true"), "",
+                ("How close the true contact point came to the target. A CPM-driven robot "
+                 "stops the moment its *estimated* contact point is within 5 cm, so its true "
+                 "contact point ends near 5 cm, on either side, by the estimate's error: the "
+                 "true-contact verdict at exactly 5 cm is close to a coin toss for it, and the "
+                 "looser levels show how far off it stopped."), "",
+                closeness_markdown(evaluations), ""]
     if any(success_counts(e.trials)["other"][1] for e in evaluations):
         sections += [("\"other\": trials outside the paper's objects × friction sets (not in "
                       "the total)."), ""]
