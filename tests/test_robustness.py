@@ -82,3 +82,18 @@ def test_tiny_sweep_runs_through_the_command_line(tmp_path, capsys):
     info = json.loads((out / "lidar-noise3cm-dropout30" / "evaluation.json").read_text())
     assert info["condition"] == "LiDAR σ 3 cm, dropout 30 %"
     assert "Sensor-fault sweep" in capsys.readouterr().out
+
+
+def test_a_sweep_run_in_parts_tables_every_setting(tmp_path):
+    from drake_push.experiments.robustness import sweep_rows
+
+    lidar, holes = fault_settings((1,), (10,), ())[0], fault_settings((), (), (30,))[0]
+    custom = fault_settings((0.5,), (0,), ())[0]  # not on the default grid
+    for setting in (holes, lidar, custom):
+        store = TrialStore(tmp_path / setting.slug)
+        spec = TrialSpec(setting.system, "box", "mu1", (2.5, 0.0), overrides=setting.overrides)
+        store.add(spec, TrialResult(summary=_summary(True, True)))
+        (tmp_path / setting.slug / "evaluation.json").write_text("{}")
+    assert [r["label"] for r in sweep_rows(tmp_path)] == [lidar.label, holes.label]
+    assert [r["label"] for r in sweep_rows(tmp_path, [custom])] == [
+        custom.label, lidar.label, holes.label]

@@ -85,7 +85,8 @@ def sweep_trials(objects=PAPER_OBJECTS, frictions=PAPER_FRICTIONS, targets=NT_TA
 def run_sweep(out, settings, trials, model_dir=None, executor_factory=None,
               progress: bool = True) -> list[dict]:
     """Runs every setting on `trials` into out/<setting.slug> (resuming), then writes
-    out/robustness.json, .md and .png. Returns the rows (one dict per setting)."""
+    out/robustness.json, .md and .png of every setting folder in `out` (`sweep_rows`).
+    Returns those rows (one dict per setting)."""
     from drake_push.experiments.campaign import make_executor
     from drake_push.experiments.reproduce import evaluate
 
@@ -95,7 +96,6 @@ def run_sweep(out, settings, trials, model_dir=None, executor_factory=None,
     if not trials:
         raise ValueError("no trials to run (no objects, frictions or targets)")
     executor_factory = executor_factory or make_executor
-    rows = []
     for setting in settings:
         if progress:
             print(f"robustness: {setting.label}", flush=True)
@@ -104,9 +104,24 @@ def run_sweep(out, settings, trials, model_dir=None, executor_factory=None,
                                         overrides=setting.overrides)]
         evaluate(setting.system, "paper-nt", out / setting.slug, model_dir,
                  executor_factory(), progress, specs=specs, condition=setting.label)
-        rows.append(setting_row(setting, out / setting.slug))
+    rows = sweep_rows(out, settings)
     write_sweep(out, rows)
     return rows
+
+
+def sweep_rows(out, settings=()) -> list[dict]:
+    """The rows of every setting folder in `out`: the default grid's settings (in its order)
+    and `settings`, where their folder holds a finished evaluation; so a sweep run in parts
+    (e.g. the LiDAR, then the RGB-D) tables all of them."""
+    out = Path(out)
+    known, rows = set(), []
+    for setting in [*fault_settings(), *settings]:
+        if setting.slug in known or not (out / setting.slug / "evaluation.json").is_file():
+            continue
+        known.add(setting.slug)
+        rows.append(setting_row(setting, out / setting.slug))
+    return sorted(rows, key=lambda r: (r["system"] != "lidar", r["noise_cm"],
+                                       r["dropout_percent"], r["holes_percent"]))
 
 
 def setting_row(setting: FaultSetting, folder) -> dict:
