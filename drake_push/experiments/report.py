@@ -18,6 +18,7 @@ the figures: min distance per target (the paper's Fig. 4), the metrics bars (Fig
 paths (Fig. 6 style).
 """
 
+import functools
 import json
 import math
 import re
@@ -35,6 +36,7 @@ from drake_push.experiments.campaign import (
 )
 from drake_push.experiments.metrics import mean_abs_l
 from drake_push.experiments.store import TrialStore, read_trial
+from drake_push.experiments.system import TrialLimits
 from drake_push.experiments.trial import TrialSummary
 from drake_push.io import atomic_path, write_text_atomic
 
@@ -55,11 +57,8 @@ SERIES_KEYS = ("time", "base_pose", "object_pose", "contact", "contact_distance"
                "estimated_contact")
 """The series the report reads (the rest of a trial file, e.g. taxels or clouds, is not
 loaded)."""
-DEFAULT_LIMITS = {"trial.max_time": 300.0, "trial.max_contact_lost": 150.0,
-                  "trial.success_distance": 0.05, "trial.record_period": 0.1,
-                  "rps.l_cr": 0.24}
-"""The paper's trial limits and l_cr (TrialLimits / RpsParams defaults); a spec's overrides of
-the same paths win."""
+SUCCESS_DISTANCE = TrialLimits().success_distance
+"""The success threshold (m) the heat maps mark."""
 EDGE_FRACTION = 0.2
 """A failed trial is blamed on the bumper edge when |l| > l_cr for at least this share of its
 contact samples."""
@@ -380,12 +379,26 @@ def success_table_markdown(evaluations, judge: str = "paper") -> str:
 
 # ---------------------------------------------------------------- failures
 
+@functools.lru_cache(maxsize=64)
+def _trial_config(system: str, overrides: tuple):
+    """The SystemConfig a trial ran with (its system, its overrides), or the defaults when the
+    system can no longer be loaded (e.g. a user YAML that moved)."""
+    from drake_push.experiments.campaign import apply_overrides
+    from drake_push.experiments.system import SystemConfig, load_system_config
+
+    try:
+        return apply_overrides(load_system_config(system), overrides)
+    except ValueError:
+        return SystemConfig()
+
+
 def _limit(spec: TrialSpec, path: str) -> float:
-    value = DEFAULT_LIMITS[path]
-    for name, override in spec.overrides:
-        if name == path:
-            value = float(override)
-    return value
+    """A trial limit or RPS parameter by dotted path (e.g. "trial.max_time", "rps.l_cr") of
+    the configuration the trial ran with."""
+    value = _trial_config(spec.system, spec.overrides)
+    for name in path.split("."):
+        value = getattr(value, name)
+    return float(value)
 
 
 def _finite_last(values):
@@ -773,7 +786,7 @@ def plot_min_distance(evaluation: Evaluation, path, vmax_cm: float = 25.0) -> Pa
     axes = fig.subplots(len(frictions), len(objects), squeeze=False)
     norm = colors.Normalize(0.0, vmax_cm)
     cmap = matplotlib.colormaps["RdYlGn_r"]
-    threshold = 100 * DEFAULT_LIMITS["trial.success_distance"]
+    threshold = 100 * SUCCESS_DISTANCE
     size = 560.0 * (2.6 / lim) ** 2
     for row, friction in enumerate(frictions):
         for col, obj in enumerate(objects):
