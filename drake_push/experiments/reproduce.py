@@ -43,7 +43,12 @@ from drake_push.experiments.campaign import (
     run_campaign,
     with_overrides,
 )
-from drake_push.experiments.report import CONDITION_ORDER, sensor_label, write_report
+from drake_push.experiments.report import (
+    CONDITION_ORDER,
+    read_evaluation_info,
+    sensor_label,
+    write_report,
+)
 from drake_push.experiments.report import EVALUATION_FILE as EVALUATION_JSON
 from drake_push.io import write_text_atomic
 
@@ -98,15 +103,11 @@ def _model_files(config) -> dict:
             "sha256": {name: entry.get("sha256") for name, entry in sorted(files.items())}}
 
 
-def _check_same_model(out: Path, model: dict) -> None:
-    path = out / EVALUATION_JSON
-    if not path.is_file() or not model:
-        return
-    try:
-        before = json.loads(path.read_text()).get("model", {}).get("sha256")
-    except (OSError, ValueError):
-        return
-    if before and before != model["sha256"]:
+def _check_same_model(out: Path, previous: dict, model: dict) -> None:
+    """Refuses to add trials of `model` to a folder whose evaluation.json (`previous`) names
+    another model."""
+    before = (previous.get("model") or {}).get("sha256")
+    if model and before and before != model["sha256"]:
         raise ValueError(f"{out} holds trials of another CPM model (sha256 {before}) than "
                          f"{model['model_dir']} ({model['sha256']}); evaluate into a new folder")
 
@@ -132,19 +133,13 @@ def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
         config.cpm.model_dir = str(model_dir)
     model = _model_files(config)
     out = Path(out)
-    _check_same_model(out, model)
+    previous = read_evaluation_info(out)
+    _check_same_model(out, previous, model)
     specs = with_overrides(preset_specs(campaign, system) if specs is None else specs,
                            overrides)
     start = time.perf_counter()
     report = run_campaign(specs, out, executor, progress=progress, retry_errors=retry_errors)
     wall = time.perf_counter() - start
-    path = out / EVALUATION_JSON
-    previous = {}
-    if path.is_file():
-        try:
-            previous = json.loads(path.read_text())
-        except ValueError:
-            previous = {}
     record = {"condition": condition or condition_name(config.contact_source, campaign),
               "system": system,
               "contact_source": config.contact_source, "campaign": campaign,
@@ -153,7 +148,7 @@ def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
               "wall_time_s": round(previous.get("wall_time_s", 0.0) + wall, 1),
               "machine": machine_info(),
               "command": command or shlex.join(["drake-push", *sys.argv[1:]])}
-    write_text_atomic(path, json.dumps(record, indent=2) + "\n")
+    write_text_atomic(out / EVALUATION_JSON, json.dumps(record, indent=2) + "\n")
     return report
 
 

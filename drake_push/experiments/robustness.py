@@ -14,6 +14,7 @@ success rates (the paper's verdict and by the true contact point) and DIR/robust
 them. The CPM is the same throughout (trained at σ = 1 cm, no dropout, no holes).
 """
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -280,10 +281,9 @@ def cmd_robustness(args) -> int:
 
     settings = fault_settings(args.noise_cm, args.dropout, args.rgbd_holes)
     if args.max_time is not None:
-        settings = [FaultSetting(s.system, s.label, s.slug,
-                                 s.overrides + (("trial.max_time", float(args.max_time)),),
-                                 s.noise_cm, s.dropout_percent, s.holes_percent)
-                    for s in settings]
+        settings = [dataclasses.replace(
+            s, overrides=s.overrides + (("trial.max_time", float(args.max_time)),))
+            for s in settings]
     trials = sweep_trials(_split(args.objects), parse_frictions(args.frictions),
                           parse_targets(args.targets))
     rows = run_sweep(args.out, settings, trials, args.model,
