@@ -5,8 +5,8 @@ from drake_push.sensing.tactile import (
     ContactPatch,
     ContactType,
     TactileSkinConfig,
-    classify_contact,
-    taxel_forces,
+    binned_forces,
+    classify_profile,
 )
 from drake_push.sim.world import ObjectPlacement, WorldConfig
 from sim_helpers import constant_push
@@ -19,38 +19,86 @@ def patch(*polygons):
                         force=force)
 
 
-def test_no_polygons_is_no_contact():
-    assert classify_contact(ContactPatch.empty()) == (ContactType.NONE, 0.0)
+def profile(*regions, bins=120):
+    """A density profile (N/m) on `bins` equal bins of the 0.60 m bumper: `regions` are
+    (first bin, last bin, density) set in that order."""
+    density = np.zeros(bins)
+    for first, last, value in regions:
+        density[first:last + 1] = value
+    return density
 
 
-def test_narrow_region_is_a_point_at_its_force_weighted_mean():
-    # 4 cm wide: y in [0.10, 0.14]; forces 1 N at y=0.11 and 3 N at y=0.13 → mean 0.125.
-    kind, l = classify_contact(patch((0.10, 0.12, 1.0), (0.12, 0.14, 3.0)))
+def test_profile_below_the_threshold_is_no_contact():
+    assert classify_profile(np.zeros(120), 20.0) == (ContactType.NONE, 0.0)
+    assert classify_profile(profile((50, 60, 19.9)), 20.0) == (ContactType.NONE, 0.0)
+
+
+def test_narrow_region_is_a_point_at_its_density_weighted_mean():
+    # 5 mm bins, bin i centred at -0.3 + 0.005 (i + 0.5): bins 80..83 (y 0.100..0.120) at
+    # 100 N/m and 84..86 at 300 N/m. A crossing of 20 N/m towards a zero neighbour lies
+    # (d - 20)/d of a bin outside the outer centre: [0.1025 - 0.004, 0.1325 + 0.00467], 3.9 cm
+    # < 5 cm → a point.
+    density = profile((80, 83, 100.0), (84, 86, 300.0))
+    kind, l = classify_profile(density, 20.0)
+    centres = -0.3 + 0.005 * (np.arange(120) + 0.5)
     assert kind == ContactType.POINT
-    assert l == pytest.approx((0.11 * 1 + 0.13 * 3) / 4)
+    assert l == pytest.approx(np.dot(density, centres) / density.sum())
 
 
-def test_wide_region_is_a_line_at_the_mean_of_its_boundaries():
-    # y in [-0.20, 0.06] → line at (-0.20 + 0.06) / 2 = -0.07, whatever the force distribution.
-    kind, l = classify_contact(patch((-0.20, -0.15, 10.0), (-0.15, 0.0, 1.0), (0.0, 0.06, 0.5)))
+def test_wide_region_is_a_line_at_the_mean_of_its_threshold_crossings():
+    # Bins 20..71 at 100 N/m: centres -0.1975 .. 0.0575; the 20 N/m crossings are 0.8 bins
+    # outside: -0.2015 and 0.0615 → l = -0.07, whatever the density inside.
+    density = profile((20, 71, 100.0), (30, 40, 500.0))
+    kind, l = classify_profile(density, 20.0)
     assert kind == ContactType.LINE
-    assert l == pytest.approx(-0.07)
+    assert l == pytest.approx(0.5 * (-0.2015 + 0.0615))
+
+
+def test_boundary_moves_continuously_with_the_density():
+    # The crossing between a 100 N/m bin and its neighbour at d < 20 lies (100 - 20)/(100 - d)
+    # of a bin out: raising d from 0 to 15 moves the lower boundary 0.80 → 0.94 of a bin out,
+    # smoothly, instead of jumping a whole bin.
+    base = profile((20, 71, 100.0))
+    ls = []
+    for d in (0.0, 5.0, 10.0, 15.0):
+        density = base.copy()
+        density[19] = d
+        ls.append(classify_profile(density, 20.0)[1])
+    steps = np.diff(ls)
+    assert np.all(steps < 0) and np.all(np.abs(steps) < 0.005 / 2)
 
 
 def test_two_regions_more_than_5cm_apart_are_a_line():
-    # Two 1 cm regions at [0.00, 0.01] and [0.07, 0.08]: 8 cm apart overall → line at 0.04.
-    kind, l = classify_contact(patch((0.00, 0.01, 5.0), (0.07, 0.08, 5.0)))
+    # Bins 60..61 and 74..75 (centres 0.0025..0.0075 and 0.0725..0.0775), crossings 0.9 bins
+    # out: 8.4 cm overall → a line at the mean of the outer crossings.
+    kind, l = classify_profile(profile((60, 61, 200.0), (74, 75, 200.0)), 20.0)
     assert kind == ContactType.LINE
-    assert l == pytest.approx(0.04)
+    assert l == pytest.approx(0.5 * ((0.0025 - 0.0045) + (0.0775 + 0.0045)))
 
 
-def test_taxel_forces_share_polygon_force_by_overlap():
+def test_region_at_the_bumper_end_is_bounded_by_the_end():
+    kind, l = classify_profile(profile((0, 19, 100.0)), 20.0)
+    assert kind == ContactType.LINE
+    assert l == pytest.approx(0.5 * (-0.3 + (-0.2025 + 0.004)))
+
+
+def test_binned_forces_share_polygon_force_by_overlap():
     # Taxels are 5 cm from y = -0.30: taxel 6 = [0.00, 0.05), taxel 7 = [0.05, 0.10).
     # A 4 N polygon over [0.03, 0.07] puts 2 N on each; a 1 N polygon within taxel 0.
-    forces = taxel_forces(patch((0.03, 0.07, 4.0), (-0.29, -0.28, 1.0)))
+    forces = binned_forces(patch((0.03, 0.07, 4.0), (-0.29, -0.28, 1.0)), 0.05)
     expected = np.zeros(12)
     expected[[6, 7, 0]] = [2.0, 2.0, 1.0]
     np.testing.assert_allclose(forces, expected, atol=1e-12)
+    fine = binned_forces(patch((0.03, 0.07, 4.0)), 0.005)
+    assert fine.sum() == pytest.approx(4.0)
+    np.testing.assert_allclose(fine[66:74], 0.5)
+
+
+def test_filter_gain_is_the_first_order_step_response():
+    config = TactileSkinConfig(period=0.1, filter_time_constant=0.3)
+    assert config.filter_gain == pytest.approx(1 - np.exp(-1 / 3))
+    assert TactileSkinConfig(filter_time_constant=0.0).filter_gain == 1.0
+    assert TactileSkinConfig().num_profile_bins == 120
 
 
 def test_config_validation():
@@ -59,6 +107,12 @@ def test_config_validation():
     with pytest.raises(ValueError, match="tactile.period must be a positive number"):
         TactileSkinConfig(period=0.0).validate()
     assert TactileSkinConfig().num_taxels == 12
+    with pytest.raises(ValueError, match="tactile.filter_time_constant must be a number >= 0"):
+        TactileSkinConfig(filter_time_constant=-0.1).validate()
+    with pytest.raises(ValueError, match="tactile.profile_resolution must divide"):
+        TactileSkinConfig(profile_resolution=0.007).validate()
+    with pytest.raises(ValueError, match="tactile.density_threshold must be a positive"):
+        TactileSkinConfig(density_threshold=0.0).validate()
 
 
 def sampled_labels(object_name, yaw_deg=0.0, world_velocity=(0.05, 0.0, 0.0), seconds=12.0):

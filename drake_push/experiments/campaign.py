@@ -18,8 +18,9 @@ No-contact trials ("driving away from the object"): before the first contact the
 APPROACH and creeps straight ahead whatever the target, so no target can make the base turn away
 from an object placed in front of it. Instead the object stands beside the robot's path: for each
 object × friction × side, `world.placement.lateral` = ±1.0 m (object centre 1 m to the side; the
-bumper spans ±0.30 m) and `world.placement.gap` = 0.5 m, target (-2, 0) behind the robot. The
-base creeps 3 m ahead in 300 s past the object, which the sensors see but the bumper never touches.
+bumper spans ±0.30 m) and `world.placement.gap` = 0.5 m, target (-2, 0) behind the robot, for 60 s
+(`trial.max_time`): the base creeps 0.6 m ahead beside the object, which the bumper never touches
+and which stays outside the ROI (|y| < 0.30 m), so a longer trial would only repeat its windows.
 
 NT targets (not published): 12 points on the ring of radius 2.5 m at 30° steps from +x (rounded to
 the mm): none is a TT or validation target, all lie within the TT range of distances (1-2.83 m).
@@ -59,8 +60,11 @@ TARGET_SETS = {"tt": TT_TARGETS, "val": VAL_TARGETS, "nt": NT_TARGETS}
 RECORD_SYSTEM = "tactile_record"
 """The system of the data-collection presets: tactile RPS while LiDAR/RGB-D are recorded."""
 NO_CONTACT_TARGET = (-2.0, 0.0)
-NO_CONTACT_PLACEMENTS = ((("world.placement.lateral", 1.0), ("world.placement.gap", 0.5)),
-                         (("world.placement.lateral", -1.0), ("world.placement.gap", 0.5)))
+NO_CONTACT_MAX_TIME = 60.0
+NO_CONTACT_PLACEMENTS = ((("world.placement.lateral", 1.0), ("world.placement.gap", 0.5),
+                          ("trial.max_time", NO_CONTACT_MAX_TIME)),
+                         (("world.placement.lateral", -1.0), ("world.placement.gap", 0.5),
+                          ("trial.max_time", NO_CONTACT_MAX_TIME)))
 """Overrides of the 12 no-contact trials: the object 1 m to either side of the path."""
 
 PRESETS = {

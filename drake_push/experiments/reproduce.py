@@ -12,7 +12,9 @@ trials of another model), the wall time and the machine. `report` is
 
 `reproduce` is the whole pipeline in one folder, each step skipped when its output is there:
 
-    DIR/data/paper-train, DIR/data/paper-val   collect (tactile RPS, LiDAR and RGB-D recorded)
+    DIR/data/paper-train, DIR/data/paper-val   collect: tactile RPS recording the LiDAR (noise and
+                                                dropout varied, see training_collection_specs)
+                                                and, on paper-val, the RGB-D camera
     DIR/data/windows.npz                        the CPM's training windows
     DIR/model                                   the trained CPM (drake-push train's defaults)
     DIR/eval/<condition>                        LiDAR TT, LiDAR NT, RGB-D NT with DIR/model
@@ -25,6 +27,7 @@ system is the tactile RPS with the sensors recorded beside it), so it is not sim
 5 training epochs) in a few minutes; the tests run it.
 """
 
+import dataclasses
 import json
 import os
 import platform
@@ -181,6 +184,29 @@ QUICK_MAX_TIME = 60.0
 QUICK_EPOCHS = 5
 
 
+TRAIN_LIDAR_NOISE = (0.01, 0.02, 0.03)
+"""LiDAR range noise σ (m) of the training collection, in turn over its trials."""
+TRAIN_LIDAR_DROPOUT = (0.0, 0.1)
+"""LiDAR frame dropout probability of the training collection, in turn every 3 trials."""
+
+
+def training_collection_specs(specs) -> list:
+    """paper-train as `reproduce` collects it. Only the LiDAR is recorded: the CPM trains on
+    LiDAR windows alone and the RGB-D descriptor is judged on paper-val, so rendering the camera
+    for the training pushes would cost a third of the collection for nothing. The LiDAR's range
+    noise cycles through TRAIN_LIDAR_NOISE and its frame dropout through TRAIN_LIDAR_DROPOUT, each
+    trial with its own noise seed, so the CPM sees the sensor faults it must tolerate; the skin,
+    which drives, is unaffected. paper-val keeps the default sensors (σ = 1 cm, no dropout)."""
+    varied = []
+    for i, spec in enumerate(specs):
+        noise = TRAIN_LIDAR_NOISE[i % len(TRAIN_LIDAR_NOISE)]
+        dropout = TRAIN_LIDAR_DROPOUT[(i // len(TRAIN_LIDAR_NOISE)) % len(TRAIN_LIDAR_DROPOUT)]
+        varied.append((("sensors.rgbd_enabled", False), ("sensors.lidar.range_noise", noise),
+                       ("sensors.lidar.dropout_probability", dropout), ("sensors.lidar.seed", i)))
+    return [dataclasses.replace(spec, overrides=extra + spec.overrides)
+            for spec, extra in zip(specs, varied)]
+
+
 def make_plan(quick: bool = False) -> ReproducePlan:
     """The full paper pipeline, or the --quick subset of it."""
     from drake_push.experiments.campaign import grid_specs
@@ -193,7 +219,8 @@ def make_plan(quick: bool = False) -> ReproducePlan:
                           overrides=(("trial.max_time", QUICK_MAX_TIME),))
 
     return ReproducePlan(
-        train_specs=specs("paper-train"), val_specs=specs("paper-val"),
+        train_specs=training_collection_specs(specs("paper-train")),
+        val_specs=specs("paper-val"),
         eval_specs={condition: specs(campaign, system)
                     for condition, system, campaign in EVALUATED},
         epochs=QUICK_EPOCHS if quick else 200, quick=quick)

@@ -113,8 +113,10 @@ def build_dataset(train_dirs, val_dirs, out_file, descriptor_keys=DESCRIPTOR_KEY
     Arrays, for each descriptor key K and split in (train, val): `K/X_split` (N, window, S)
     float32, `K/l_split` (N,) float32 m, `K/type_split` (N,) int64, `K/trial_split` (N,) int64
     (index into metadata["sources"][split]); and `metadata`, JSON text with the window, keys,
-    sources, skipped (error) trials and counts. Trials recorded with an error are skipped; a trial
-    without one of the keys is a ValueError naming both. Returns the metadata.
+    sources, skipped (error) trials and counts. Trials recorded with an error are skipped. A key
+    that no trial of a split recorded is left out of that split (e.g. a training collection that
+    recorded only the LiDAR, which is all the CPM trains on); one that only some trials recorded
+    is a ValueError naming a trial without it. Returns the metadata.
     """
     out_file = Path(out_file)
     if out_file.suffix != ".npz":
@@ -131,6 +133,9 @@ def build_dataset(train_dirs, val_dirs, out_file, descriptor_keys=DESCRIPTOR_KEY
         names, series, sources, skipped = _load_split(list(dirs))
         metadata["sources"][split], metadata["skipped"][split] = sources, skipped
         for key in descriptor_keys:
+            if series and not any(key in trial for trial in series):
+                metadata["counts"][key][split] = {"trials": 0, "windows": 0, "not_recorded": True}
+                continue
             x, l, kind = build_windows(series, key, window, names)
             lengths = [max(0, len(s[key]) - window + 1) for s in series]
             arrays[f"{key}/X_{split}"] = x

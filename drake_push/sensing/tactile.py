@@ -2,8 +2,16 @@
 
 The paper's simulated contact sensor: a contact region narrower than `point_width` (5 cm) is a
 *point* located at its mean; a region wider than that, or several regions more than `point_width`
-apart, is a *line* located at the mean of its two extreme boundaries. Here the region is the set of
-hydroelastic contact-surface polygons between the bumper and the object, in the base frame.
+apart, is a *line* located at the mean of its two extreme boundaries.
+
+The region here is where the bumper's line force density exceeds `density_threshold` (and
+`relative_threshold` of its peak), after a first-order low-pass filter, as on the real robot's skin (its taxels are "low-pass filtered and
+thresholded", REFERENCE.md §1). Each sample spreads the hydroelastic bumper–object polygons over
+`profile_resolution`-wide bins along the bumper (the force profile, N/m), filters the profile with
+time constant `filter_time_constant` and finds the region's boundaries where the filtered profile
+crosses the threshold, interpolated between bins. Without the filter and threshold an object that
+rocks on the compliant bumper, or a box face just leaving flush contact, flips the label between
+its extremes from one sample to the next (e.g. +0.10 m and −0.23 m in alternate samples).
 """
 
 
@@ -39,20 +47,50 @@ class TactileSkinConfig:
     """Length of one taxel along the bumper (m): 0.05 gives the paper's 12 columns."""
     taxel_threshold: float = 1.0
     """Normal force at which a taxel activates (N)."""
+    profile_resolution: float = 0.005
+    """Width of the bins of the force profile along the bumper (m)."""
+    filter_time_constant: float = 0.3
+    """Time constant of the low-pass filter on the force profile (s); 0 disables it."""
+    density_threshold: float = 20.0
+    """Filtered line force density from which the bumper counts as touched (N/m)."""
+    relative_threshold: float = 0.1
+    """The threshold is at least this fraction of the filtered profile's peak, so that a strong
+    contact sliding along the bumper does not leave a trail above an absolute threshold."""
 
     def validate(self) -> None:
-        for name in ("period", "point_width", "taxel_size", "taxel_threshold"):
+        for name in ("period", "point_width", "taxel_size", "taxel_threshold",
+                     "profile_resolution", "density_threshold"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"tactile.{name} must be a positive number, got {value!r}")
-        count = 2 * BUMPER_HALF_WIDTH / self.taxel_size
-        if abs(count - round(count)) > 1e-6:
-            raise ValueError(f"tactile.taxel_size must divide the bumper width "
-                             f"{2 * BUMPER_HALF_WIDTH} m, got {self.taxel_size}")
+        if not (isinstance(self.relative_threshold, (int, float))
+                and 0 <= self.relative_threshold < 1):
+            raise ValueError(f"tactile.relative_threshold must be a fraction in [0, 1), got "
+                             f"{self.relative_threshold!r}")
+        tau = self.filter_time_constant
+        if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
+            raise ValueError(f"tactile.filter_time_constant must be a number >= 0 (s), got "
+                             f"{tau!r}")
+        for name in ("taxel_size", "profile_resolution"):
+            count = 2 * BUMPER_HALF_WIDTH / getattr(self, name)
+            if abs(count - round(count)) > 1e-6:
+                raise ValueError(f"tactile.{name} must divide the bumper width "
+                                 f"{2 * BUMPER_HALF_WIDTH} m, got {getattr(self, name)}")
 
     @property
     def num_taxels(self) -> int:
         return int(round(2 * BUMPER_HALF_WIDTH / self.taxel_size))
+
+    @property
+    def num_profile_bins(self) -> int:
+        return int(round(2 * BUMPER_HALF_WIDTH / self.profile_resolution))
+
+    @property
+    def filter_gain(self) -> float:
+        """The weight of a new sample in the filtered profile, 1 − exp(−period / τ)."""
+        if self.filter_time_constant == 0:
+            return 1.0
+        return 1.0 - math.exp(-self.period / self.filter_time_constant)
 
 
 @dataclass
@@ -70,27 +108,45 @@ class ContactPatch:
         return ContactPatch(*(np.zeros(0) for _ in range(4)))
 
 
-def classify_contact(patch: ContactPatch, point_width: float = 0.05) -> tuple[ContactType, float]:
-    """The paper's 5 cm rule: (type, l) of a bumper contact patch. No contact gives (NONE, 0)."""
-    if patch.force.size == 0 or patch.force.sum() <= 0:
-        return ContactType.NONE, 0.0
-    low, high = patch.y_low.min(), patch.y_high.max()
-    if high - low < point_width:
-        return ContactType.POINT, float(np.dot(patch.force, patch.y_centroid) / patch.force.sum())
-    return ContactType.LINE, float(0.5 * (low + high))
-
-
-def taxel_forces(patch: ContactPatch, taxel_size: float = 0.05) -> np.ndarray:
-    """Normal force on each taxel (N), taxel 0 at y = −BUMPER_HALF_WIDTH (the robot's right).
-    Each polygon's force is shared among the taxels its y range overlaps, by overlap length."""
-    count = int(round(2 * BUMPER_HALF_WIDTH / taxel_size))
-    edges = -BUMPER_HALF_WIDTH + taxel_size * np.arange(count + 1)
+def binned_forces(patch: ContactPatch, bin_size: float = 0.05) -> np.ndarray:
+    """Normal force in each `bin_size`-wide bin along the bumper (N), bin 0 at
+    y = −BUMPER_HALF_WIDTH (the robot's right). Each polygon's force is shared among the bins its
+    y range overlaps, by overlap length. With bin_size = taxel_size these are the taxel forces."""
+    count = int(round(2 * BUMPER_HALF_WIDTH / bin_size))
+    edges = -BUMPER_HALF_WIDTH + bin_size * np.arange(count + 1)
     low = np.clip(patch.y_low, edges[0], edges[-1])[:, None]
     high = np.clip(patch.y_high, edges[0], edges[-1])[:, None]
     overlap = np.clip(np.minimum(high, edges[1:]) - np.maximum(low, edges[:-1]), 0.0, None)
     span = overlap.sum(axis=1, keepdims=True)
     share = np.divide(overlap, span, out=np.zeros_like(overlap), where=span > 0)
     return patch.force @ share
+
+
+def classify_profile(density: np.ndarray, threshold: float,
+                     point_width: float = 0.05) -> tuple[ContactType, float]:
+    """The paper's 5 cm rule on a force profile: (type, l) of the region where `density` (N/m,
+    equal bins spanning the bumper from −y to +y) reaches `threshold`. Each boundary is where
+    the profile crosses the threshold, linearly interpolated between bin centres (the bumper's
+    ends bound it). A region narrower than `point_width` is a point at its density-weighted
+    mean, a wider one (or several spanning more) a line at the mean of the two boundaries.
+    No bin at the threshold gives (NONE, 0)."""
+    active = np.flatnonzero(density >= threshold)
+    if active.size == 0:
+        return ContactType.NONE, 0.0
+    size = 2 * BUMPER_HALF_WIDTH / len(density)
+    centres = -BUMPER_HALF_WIDTH + size * (np.arange(len(density)) + 0.5)
+
+    def boundary(inside: int, outside: int) -> float:
+        if outside < 0 or outside >= len(density):
+            return math.copysign(BUMPER_HALF_WIDTH, outside - inside)
+        fraction = (density[inside] - threshold) / (density[inside] - density[outside])
+        return float(centres[inside] + fraction * (centres[outside] - centres[inside]))
+
+    low, high = boundary(active[0], active[0] - 1), boundary(active[-1], active[-1] + 1)
+    if high - low < point_width:
+        weights = density[active]
+        return ContactType.POINT, float(np.dot(weights, centres[active]) / weights.sum())
+    return ContactType.LINE, 0.5 * (low + high)
 
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
@@ -140,10 +196,13 @@ class TactileSkin(LeafSystem):
     controller's updates so the controller acts on a contact 10 ms old rather than one period.
 
     Output ports (state, updated at the skin rate):
-      contact: [type, l] — ContactType and lateral position l on the bumper in the base frame (m).
-      taxels: normal force on each taxel, right (−y) to left (+y) (N).
+      contact: [type, l] — ContactType and lateral position l on the bumper in the base frame (m),
+        from the filtered, thresholded force profile (see the module docstring).
+      force_profile: the filtered line force density along the bumper, right (−y) to left (+y),
+        one value per `profile_resolution` bin (N/m).
+      taxels: instantaneous normal force on each taxel, right (−y) to left (+y) (N).
       taxels_active: 1.0 where a taxel's force reaches `taxel_threshold`, else 0.0.
-      normal_force: total bumper–object normal force (N).
+      normal_force: instantaneous total bumper–object normal force (N).
     """
 
     def __init__(self, bumper_geometries, object_geometries,
@@ -161,21 +220,30 @@ class TactileSkin(LeafSystem):
         self._taxel_state = self.DeclareDiscreteState(n)
         self._active_state = self.DeclareDiscreteState(n)
         self._force_state = self.DeclareDiscreteState(1)
+        self._profile_state = self.DeclareDiscreteState(config.num_profile_bins)
         self.contact_output_port = self.DeclareStateOutputPort("contact", self._contact_state)
         self.taxels_output_port = self.DeclareStateOutputPort("taxels", self._taxel_state)
         self.taxels_active_output_port = self.DeclareStateOutputPort(
             "taxels_active", self._active_state)
         self.normal_force_output_port = self.DeclareStateOutputPort(
             "normal_force", self._force_state)
+        self.force_profile_output_port = self.DeclareStateOutputPort(
+            "force_profile", self._profile_state)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, offset, self._sample)
 
     def _sample(self, context, discrete_state):
         patch = bumper_patch(self.contact_results_input_port.Eval(context), self._bumper_ids,
                              self._object_ids, self.base_pose_input_port.Eval(context))
-        kind, l = classify_contact(patch, self._config.point_width)
-        forces = taxel_forces(patch, self._config.taxel_size)
+        config = self._config
+        density = binned_forces(patch, config.profile_resolution) / config.profile_resolution
+        profile = context.get_discrete_state(self._profile_state).value()
+        profile = profile + config.filter_gain * (density - profile)
+        threshold = max(config.density_threshold, config.relative_threshold * profile.max())
+        kind, l = classify_profile(profile, threshold, config.point_width)
+        forces = binned_forces(patch, config.taxel_size)
+        discrete_state.set_value(self._profile_state, profile)
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)
         discrete_state.set_value(self._active_state,
-                                 (forces >= self._config.taxel_threshold).astype(float))
+                                 (forces >= config.taxel_threshold).astype(float))
         discrete_state.set_value(self._force_state, [forces.sum()])
