@@ -1,5 +1,6 @@
 """Campaigns: specs, presets, executors, the store, resuming after kills, the CLI."""
 
+import dataclasses
 import json
 import math
 import os
@@ -30,6 +31,7 @@ from drake_push.experiments.campaign import (
     run_campaign,
     run_spec,
     run_spec_safely,
+    summary_markdown,
 )
 from drake_push.cli import main as campaign_main
 from drake_push.experiments.store import (
@@ -40,6 +42,7 @@ from drake_push.experiments.store import (
     read_trial,
 )
 from drake_push.experiments.system import load_system_config
+from drake_push.experiments.trial import TrialSummary
 
 FAST = (("trial.max_time", 3.0),)
 
@@ -452,3 +455,29 @@ def test_ray_executor_on_a_local_instance(tmp_path):
 def test_grid_specs_needs_every_axis():
     with pytest.raises(ValueError, match="at least one of targets"):
         grid_specs("tactile", ["box"], ["mu1"], [])
+
+
+def test_summary_gives_both_verdicts_where_a_cpm_drove():
+    def summary(obj, friction, success, estimated):
+        return TrialSummary(system="lidar", object=obj, friction=[0.3, 0.35], target=[2.5, 0.0],
+                            success=success, end_reason="stopped" if estimated else "timeout",
+                            min_distance=0.06, min_distance_time=50.0, mean_abs_l=0.05,
+                            swept_angle_norm=0.01, sim_time=60.0, wall_time=6.0,
+                            real_time_factor=10.0, success_estimated=estimated)
+
+    # box mu1: stopped with the true point in (1) and out of range (2); cylinder mu2: stopped
+    # short (3) and timed out (4): 1/4 true successes, 3/4 by the estimate.
+    rows = [("box", "mu1", True, True), ("box", "mu1", False, True),
+            ("cylinder", "mu2", False, True), ("cylinder", "mu2", False, False)]
+    finished = [(TrialSpec("lidar", o, f, (2.5, float(i))), summary(o, f, s, e))
+                for i, (o, f, s, e) in enumerate(rows)]
+    text = summary_markdown(finished)
+    assert text.startswith("# Campaign summary: 4/4 trials finished, 1 successes (25.00 %) by "
+                           "the true contact point; 3 (75.00 %) by the estimated one, 0 errors")
+    true_table, estimated_table = text.split("Success by the estimated contact point")
+    assert "| box | 1/2 |  | 1/2 |" in true_table and "| cylinder |  | 0/2 | 0/2 |" in true_table
+    assert "| box | 2/2 |  | 2/2 |" in estimated_table
+    assert "| total | 2/2 | 1/2 | 3/4 (75.00 %) |" in estimated_table
+    # The skin's own verdicts agree: one table, as before.
+    skin = [(spec, dataclasses.replace(s, success_estimated=s.success)) for spec, s in finished]
+    assert "estimated" not in summary_markdown(skin)

@@ -183,3 +183,21 @@ def test_a_noisy_lossy_trial_repeats_bit_for_bit():
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert np.ptp(a["lidar_descriptor"][:, 5]) > 0  # the descriptors did change over time
+
+
+def test_trial_spec_seed_reseeds_the_sensor_noise():
+    """TrialSpec.seed is added to the sensor seeds: another seed gives other LiDAR noise on the
+    same (deterministic) push, the same seed the same noise, and seed 0 the config's own."""
+    from drake_push.experiments.campaign import TrialSpec, run_spec, seeded_sensors
+    from drake_push.experiments.system import load_system_config
+
+    config = load_system_config("lidar")
+    assert seeded_sensors(config, 0) is config
+    shifted = seeded_sensors(config, 3)
+    assert (shifted.sensors.lidar.seed, shifted.sensors.rgbd.seed) == \
+        (config.sensors.lidar.seed + 3, config.sensors.rgbd.seed + 3)
+    overrides = (("trial.max_time", 3.0), ("sensors.lidar.range_noise", 0.02))
+    runs = [run_spec(TrialSpec("lidar", "box", "mu1", (1.0, 0.0), seed, overrides)).series
+            for seed in (0, 0, 1)]
+    np.testing.assert_array_equal(runs[0]["lidar_descriptor"], runs[1]["lidar_descriptor"])
+    assert not np.array_equal(runs[0]["lidar_descriptor"], runs[2]["lidar_descriptor"])

@@ -77,6 +77,9 @@ def test_shipped_model_is_the_default_and_matches_the_lidar_descriptor():
     assert set(metrics["by_descriptor"]) == {"lidar", "rgbd"}
     assert metrics["by_descriptor"]["lidar"]["cte_accuracy"] > 0.9
     assert metrics["by_descriptor"]["lidar"]["presence_accuracy"] > 0.95
+    # and the CLE's error per object and true type
+    assert set(metrics["by_object"]) == {"box", "cylinder", "nonuniform_box"}
+    assert metrics["by_object"]["cylinder"]["point"]["cle_rmse_m"] < 0.02
 
 
 def test_lidar_cpm_with_the_shipped_model_pushes_the_box_to_a_near_target():

@@ -16,6 +16,7 @@ from drake_push.perception.models import scale_windows
 from drake_push.perception.train_cli import DEFAULTS, add_train_command
 from drake_push.perception.training import (
     TrainingConfig,
+    cle_errors_by_group,
     contact_metrics,
     train_cpm,
     train_from_dataset,
@@ -134,6 +135,23 @@ def test_contact_metrics_by_hand():
     assert m["cle_rmse_m"] == pytest.approx(np.sqrt(0.01 / 2))  # windows with true contact
     assert m["contact_l_rmse_m"] == pytest.approx(np.sqrt((0.01 + 0.04) / 4))
     assert m["confusion"] == [[1, 1, 0], [0, 1, 0], [0, 0, 1]]
+
+
+def test_cle_errors_by_group_by_hand():
+    # box: points with errors 0.03, -0.04 (RMSE sqrt(0.00125), median 0.035); a line 0.01;
+    # cylinder: one point 0.02; windows without contact are left out.
+    l_true = np.array([0.1, 0.2, 0.0, -0.1, 0.0, 0.05])
+    l_raw = l_true + np.array([0.03, -0.04, 0.5, 0.01, 0.02, 0.0])
+    kind = np.array([1, 1, 0, 2, 1, 0])
+    groups = ["box", "box", "box", "box", "cylinder", "cylinder"]
+    table = cle_errors_by_group(l_raw, l_true, kind, groups)
+    assert set(table) == {"box", "cylinder"} and set(table["box"]) == {"point", "line"}
+    assert table["box"]["point"]["windows"] == 2
+    assert table["box"]["point"]["cle_rmse_m"] == pytest.approx(np.sqrt((0.03**2 + 0.04**2) / 2))
+    assert table["box"]["point"]["median_abs_error_m"] == pytest.approx(0.035)
+    assert table["box"]["line"]["cle_rmse_m"] == pytest.approx(0.01)
+    assert table["cylinder"] == {"point": {"windows": 1, "cle_rmse_m": pytest.approx(0.02),
+                                           "median_abs_error_m": pytest.approx(0.02)}}
 
 
 def test_bad_inputs_are_named(data):

@@ -1,4 +1,6 @@
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -132,3 +134,19 @@ def test_model_without_collision_geometry_is_refused(tmp_path):
                      'izz="1"/></inertial></link></robot>')
     with pytest.raises(ValueError, match="has no collision geometry"):
         constant_push(WorldConfig(object=str(model)))
+
+
+def test_building_a_world_logs_no_deformable_half_space_notice():
+    # Drake logs once per process that the floor half space cannot touch deformable bodies
+    # (there are none); a fresh process shows whether the world's log filter drops it.
+    # (Drake logs it when the first Context is made.)
+    script = ("from pydrake.systems.framework import DiagramBuilder\n"
+              "from drake_push.sim.world import WorldConfig, add_world\n"
+              "builder = DiagramBuilder()\n"
+              "add_world(builder, WorldConfig())\n"
+              "builder.Build().CreateDefaultContext()\n"
+              "print('built')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and "built" in done.stdout, done.stderr
+    assert "WARNING:drake" not in done.stderr, done.stderr

@@ -387,14 +387,26 @@ def seed_from_key(spec: TrialSpec) -> int:
     return int(spec.key, 16) % (2 ** 32)
 
 
+def seeded_sensors(config, seed: int):
+    """`config` with `seed` added to the seeds of its LiDAR's and RGB-D camera's noise, so that
+    trials that differ only in TrialSpec.seed see different noise (seed 0 keeps the config's)."""
+    if seed == 0:
+        return config
+    sensors = config.sensors
+    return dataclasses.replace(config, sensors=dataclasses.replace(
+        sensors, lidar=dataclasses.replace(sensors.lidar, seed=sensors.lidar.seed + seed),
+        rgbd=dataclasses.replace(sensors.rgbd, seed=sensors.rgbd.seed + seed)))
+
+
 def run_spec(spec: TrialSpec):
-    """Loads the spec's system, applies object, friction and overrides, seeds numpy and random
-    from the spec key and runs the trial. Raises on bad specs (unknown system, object, ...)."""
+    """Loads the spec's system, applies object, friction and overrides, offsets the sensor noise
+    seeds by spec.seed (`seeded_sensors`), seeds numpy and random from the spec key and runs the
+    trial. Raises on bad specs (unknown system, object, ...)."""
     from drake_push.experiments.system import load_system_config
     from drake_push.experiments.trial import configure, run_trial
 
     config = configure(load_system_config(spec.system), spec.object, spec.friction)
-    config = apply_overrides(config, spec.overrides)
+    config = seeded_sensors(apply_overrides(config, spec.overrides), spec.seed)
     config.validate()
     seed = seed_from_key(spec)
     np.random.seed(seed)
@@ -767,9 +779,12 @@ def run_campaign(specs, out, executor=None, progress: bool = True,
 
         def postfix():
             done = list(summaries.values())
-            successes = sum(s.success for s in done)
-            errors = sum(s.end_reason == "error" for s in done)
-            bar.set_postfix(success=f"{successes}/{len(done)}", errors=errors, refresh=False)
+            counts = {"success": f"{sum(s.success for s in done)}/{len(done)}"}
+            if any(_estimated_differs(s) for s in done):
+                counts["success_estimated"] = \
+                    f"{sum(_success_estimated(s) for s in done)}/{len(done)}"
+            bar.set_postfix(**counts, errors=sum(s.end_reason == "error" for s in done),
+                            refresh=False)
 
         def on_result(spec, result):
             store.add(spec, result)
@@ -805,39 +820,69 @@ def _ratio(successes: int, count: int) -> str:
     return f"{successes}/{count}" if count else ""
 
 
+def _success_estimated(summary) -> bool:
+    """The paper's verdict (the estimated contact point reached the target); older records
+    without it count their true verdict."""
+    return summary.success if summary.success_estimated is None else summary.success_estimated
+
+
+def _estimated_differs(summary) -> bool:
+    return _success_estimated(summary) != summary.success
+
+
+def _success_table(members, verdict) -> list[str]:
+    """Markdown rows of successes (by `verdict(summary)`) per object × friction."""
+    objects = list(dict.fromkeys(Path(spec.object).stem for spec, _ in members))
+    frictions = list(dict.fromkeys(spec.friction for spec, _ in members))
+    cells = Counter()
+    for spec, summary in members:
+        cell = (Path(spec.object).stem, spec.friction)
+        cells[cell + ("n",)] += 1
+        cells[cell + ("s",)] += int(verdict(summary))
+    lines = ["| object | " + " | ".join(frictions) + " | total |",
+             "|---" * (len(frictions) + 2) + "|"]
+    for name in objects:
+        row = [_ratio(cells[(name, f, "s")], cells[(name, f, "n")]) for f in frictions]
+        s = sum(cells[(name, f, "s")] for f in frictions)
+        n = sum(cells[(name, f, "n")] for f in frictions)
+        lines.append(f"| {name} | " + " | ".join(row) + f" | {_ratio(s, n)} |")
+    column = [_ratio(sum(cells[(o, f, "s")] for o in objects),
+                     sum(cells[(o, f, "n")] for o in objects)) for f in frictions]
+    s = sum(verdict(summary) for _, summary in members)
+    return lines + ["| total | " + " | ".join(column)
+                    + f" | {s}/{len(members)} ({100.0 * s / len(members):.2f} %) |", ""]
+
+
 def summary_markdown(finished, total: int | None = None) -> str:
     """A markdown report of (spec, summary) pairs: for each system (and set of overrides) a table
-    of successes per object × friction, then the trials that failed with an error."""
+    of successes per object × friction, then the trials that failed with an error. Where a CPM
+    drove, so that the paper's verdict (`success_estimated`: the estimated contact point reached
+    the target) differs from the true one for some trial, both tables are given."""
     finished = list(finished)
     total = len(finished) if total is None else total
     successes = sum(s.success for _, s in finished)
     errors = [(spec, s) for spec, s in finished if s.end_reason == "error"]
     rate = f" ({100.0 * successes / len(finished):.2f} %)" if finished else ""
+    estimated = ""
+    if any(_estimated_differs(s) for _, s in finished):
+        count = sum(_success_estimated(s) for _, s in finished)
+        estimated = (f" by the true contact point; {count} "
+                     f"({100.0 * count / len(finished):.2f} %) by the estimated one")
     lines = [f"# Campaign summary: {len(finished)}/{total} trials finished, {successes} "
-             f"successes{rate}, {len(errors)} errors", ""]
+             f"successes{rate}{estimated}, {len(errors)} errors", ""]
     groups = {}
     for spec, summary in finished:
         groups.setdefault(_group_label(spec), []).append((spec, summary))
     for label, members in groups.items():
-        objects = list(dict.fromkeys(Path(spec.object).stem for spec, _ in members))
-        frictions = list(dict.fromkeys(spec.friction for spec, _ in members))
-        cells = Counter()
-        for spec, summary in members:
-            cell = (Path(spec.object).stem, spec.friction)
-            cells[cell + ("n",)] += 1
-            cells[cell + ("s",)] += int(summary.success)
-        lines += [f"## {label}", "", "| object | " + " | ".join(frictions) + " | total |",
-                  "|---" * (len(frictions) + 2) + "|"]
-        for name in objects:
-            row = [_ratio(cells[(name, f, "s")], cells[(name, f, "n")]) for f in frictions]
-            s = sum(cells[(name, f, "s")] for f in frictions)
-            n = sum(cells[(name, f, "n")] for f in frictions)
-            lines.append(f"| {name} | " + " | ".join(row) + f" | {_ratio(s, n)} |")
-        column = [_ratio(sum(cells[(o, f, "s")] for o in objects),
-                         sum(cells[(o, f, "n")] for o in objects)) for f in frictions]
-        s = sum(summary.success for _, summary in members)
-        lines += ["| total | " + " | ".join(column)
-                  + f" | {s}/{len(members)} ({100.0 * s / len(members):.2f} %) |", ""]
+        lines += [f"## {label}", ""]
+        if not any(_estimated_differs(s) for _, s in members):
+            lines += _success_table(members, lambda summary: summary.success)
+            continue
+        lines += ["Success by the true contact point (skin):", ""]
+        lines += _success_table(members, lambda summary: summary.success)
+        lines += ["Success by the estimated contact point (the paper's verdict: the robot "
+                  "stopped):", ""]
+        lines += _success_table(members, _success_estimated)
     if errors:
         lines += ["## Errors", ""]
         lines += [f"- `{spec.key}` {spec.name}: {summary.error}" for spec, summary in errors]

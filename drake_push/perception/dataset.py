@@ -96,7 +96,8 @@ def _load_split(dirs):
         if not records:
             raise ValueError(f"campaign folder {folder} has no finished trials")
         for record in records:
-            source = {"dir": str(folder), "key": record.spec.key, "name": record.spec.name}
+            source = {"dir": str(folder), "key": record.spec.key, "name": record.spec.name,
+                      "object": Path(record.spec.object).stem}
             if record.summary.end_reason == "error":
                 skipped.append({**source, "reason": record.summary.error})
                 continue

@@ -89,6 +89,10 @@ def cmd_train(args) -> int:
               f"{other['cle_rmse_m'] * 100:.2f} cm, CTE accuracy "
               f"{other['cte_accuracy'] * 100:.2f} %, presence accuracy "
               f"{other['presence_accuracy'] * 100:.2f} %")
+    for name, by_type in m.get("by_object", {}).items():
+        print(f"  {name}: " + ", ".join(
+            f"{kind} {row['windows']} windows CLE RMSE {row['cle_rmse_m'] * 100:.1f} cm "
+            f"(median {row['median_abs_error_m'] * 100:.1f} cm)" for kind, row in by_type.items()))
     print(f"wrote {args.out / 'model.json'}, {args.out / 'cle.pt'}, {args.out / 'cte.pt'}, "
           f"{args.out / 'training_curves.png'}")
     return 0

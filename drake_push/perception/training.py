@@ -173,6 +173,23 @@ def contact_metrics(contact_pred, l_raw_pred, l_true, type_true) -> dict:
     }
 
 
+def cle_errors_by_group(l_raw_pred, l_true, type_true, groups) -> dict:
+    """{group: {type name: {windows, cle_rmse_m, median_abs_error_m}}} of the CLE over the
+    windows with true contact, `groups` naming each window's group (e.g. its trial's object)."""
+    error = np.asarray(l_raw_pred, dtype=np.float64) - np.asarray(l_true, dtype=np.float64)
+    type_true, groups = np.asarray(type_true), np.asarray(groups)
+    table = {}
+    for group in dict.fromkeys(groups.tolist()):
+        for kind, name in ((1, "point"), (2, "line")):
+            chosen = (groups == group) & (type_true == kind)
+            if chosen.any():
+                table.setdefault(group, {})[name] = {
+                    "windows": int(chosen.sum()),
+                    "cle_rmse_m": float(np.sqrt(np.mean(error[chosen] ** 2))),
+                    "median_abs_error_m": float(np.median(np.abs(error[chosen])))}
+    return table
+
+
 def evaluate_cpm(model: CpmModel, X, l, kind) -> dict:
     """`contact_metrics` of `model` on the windows X (N, T, S) with labels l (m) and type."""
     X, l, kind = check_split(X, l, kind, "evaluation windows", model.descriptor.S)
@@ -450,6 +467,15 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
                                                    for name in ("X", "l", "type")))
             by_descriptor[other_kind] = {k: metrics[k] for k in SUMMARY_METRICS}
     result.metrics["by_descriptor"] = by_descriptor
+    sources = metadata.get("sources", {}).get("val", [])
+    if f"{key}/trial_val" in arrays and sources:
+        objects = [source.get("object") or source.get("name", " ?").split()[1]
+                   for source in sources]
+        X_val = arrays[f"{key}/X_val"]
+        _, _, l_raw = predict_windows(result.model, X_val)
+        result.metrics["by_object"] = cle_errors_by_group(
+            l_raw, arrays[f"{key}/l_val"], arrays[f"{key}/type_val"],
+            np.asarray(objects)[arrays[f"{key}/trial_val"]])
     save_cpm(result.model, model_dir)
     if curves:
         plot_training_curves(result.cle_history, result.cte_history,

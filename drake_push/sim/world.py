@@ -7,6 +7,7 @@ plane x = BUMPER_FACE_X of R.
 """
 
 
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,18 @@ BUMPER_HALF_WIDTH = 0.30
 TOP_PLATE_HEIGHT = 0.50
 """Height of the base frame R above the floor (m)."""
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
+
+
+
+class _HalfSpaceDeformableNotice(logging.Filter):
+    """Drops Drake's notice that the floor (a rigid HalfSpace) cannot take part in deformable
+    contact: the world has no deformable bodies, so it says nothing about these simulations."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "half spaces are not currently supported for deformable" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_HalfSpaceDeformableNotice())
 
 _CONTACT_APPROXIMATIONS = ("lagged", "similar", "sap", "tamsi")
 _CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
