@@ -49,11 +49,11 @@ class TactileSkinConfig:
     """Normal force at which a taxel activates (N)."""
     profile_resolution: float = 0.005
     """Width of the bins of the force profile along the bumper (m)."""
-    filter_time_constant: float = 0.3
+    filter_time_constant: float = 0.1
     """Time constant of the low-pass filter on the force profile (s); 0 disables it."""
-    density_threshold: float = 20.0
+    density_threshold: float = 2.0
     """Filtered line force density from which the bumper counts as touched (N/m)."""
-    relative_threshold: float = 0.1
+    relative_threshold: float = 0.02
     """The threshold is at least this fraction of the filtered profile's peak, so that a strong
     contact sliding along the bumper does not leave a trail above an absolute threshold."""
 
