@@ -162,3 +162,28 @@ def test_face_on_box_line_spans_the_box_face():
     assert skin.contact_output_port.Eval(context)[0] == ContactType.LINE
     assert np.all(forces[2:10] > 1.0) and np.all(forces[[0, 1, 10, 11]] < 1e-3)
     assert forces.sum() == pytest.approx(skin.normal_force_output_port.Eval(context)[0])
+
+
+def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
+    """The non-uniform box rocks on the compliant bumper in this push: with the raw rule its
+    line label jumps by > 5 cm in about 80 % of consecutive samples, the default filter and
+    threshold halve that (about 39 % over the first 40 s)."""
+    from drake_push.experiments.campaign import TrialSpec, run_spec
+
+    raw = (("tactile.filter_time_constant", 0.0), ("tactile.density_threshold", 1e-9),
+           ("tactile.relative_threshold", 0.0))
+    fractions = {}
+    for name, overrides in (("raw", raw), ("default", ())):
+        spec = TrialSpec("tactile", "nonuniform_box", "mu2", (3.0, 3.0), 0,
+                         overrides + (("trial.max_time", 40.0),))
+        contact = run_spec(spec).series["contact"]
+        l = contact[contact[:, 0] > 0, 1]
+        assert len(l) > 300
+        fractions[name] = np.mean(np.abs(np.diff(l)) > 0.05)
+    assert fractions["raw"] > 0.6
+    assert fractions["default"] < 0.5 * fractions["raw"]
+
+
+def test_profile_threshold_must_be_positive():
+    with pytest.raises(ValueError, match="contact threshold must be a positive density"):
+        classify_profile(np.zeros(120), 0.0)

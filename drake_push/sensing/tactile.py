@@ -5,13 +5,16 @@ The paper's simulated contact sensor: a contact region narrower than `point_widt
 apart, is a *line* located at the mean of its two extreme boundaries.
 
 The region here is where the bumper's line force density exceeds `density_threshold` (and
-`relative_threshold` of its peak), after a first-order low-pass filter, as on the real robot's skin (its taxels are "low-pass filtered and
-thresholded", REFERENCE.md §1). Each sample spreads the hydroelastic bumper–object polygons over
-`profile_resolution`-wide bins along the bumper (the force profile, N/m), filters the profile with
-time constant `filter_time_constant` and finds the region's boundaries where the filtered profile
-crosses the threshold, interpolated between bins. Without the filter and threshold an object that
-rocks on the compliant bumper, or a box face just leaving flush contact, flips the label between
-its extremes from one sample to the next (e.g. +0.10 m and −0.23 m in alternate samples).
+`relative_threshold` of its peak) after a first-order low-pass filter, as on the real robot,
+whose taxels are "low-pass filtered and thresholded" (REFERENCE.md §1). Each sample spreads the
+hydroelastic bumper–object polygons over `profile_resolution`-wide bins along the bumper (the
+force profile, N/m), filters the profile with time constant `filter_time_constant` and finds the
+region's boundaries where the filtered profile crosses the threshold, interpolated between bins.
+Without the filter and threshold an object that rocks on the compliant bumper, or a box face just
+leaving flush contact, flips the label between its extremes from one sample to the next (e.g.
++0.10 m and −0.23 m in alternate samples). The defaults are light on purpose: a higher threshold
+hides the lightly loaded end of a line contact and the RPS then pushes the non-uniform box worse
+(docs/results/README.md, "The skin's filter").
 """
 
 
@@ -129,7 +132,10 @@ def classify_profile(density: np.ndarray, threshold: float,
     the profile crosses the threshold, linearly interpolated between bin centres (the bumper's
     ends bound it). A region narrower than `point_width` is a point at its density-weighted
     mean, a wider one (or several spanning more) a line at the mean of the two boundaries.
-    No bin at the threshold gives (NONE, 0)."""
+    No bin at the threshold gives (NONE, 0); `threshold` must be positive."""
+    if not threshold > 0:
+        raise ValueError(f"the contact threshold must be a positive density (N/m), got "
+                         f"{threshold!r}")
     active = np.flatnonzero(density >= threshold)
     if active.size == 0:
         return ContactType.NONE, 0.0

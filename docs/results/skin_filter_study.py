@@ -1,0 +1,89 @@
+"""How the skin's filter and threshold trade label steadiness against pushing success.
+
+Runs the tactile RPS on the TT grid (24 targets x mu1, mu2) of the chosen objects for each skin
+variant (filter time constant s, density threshold N/m, relative threshold) and prints, per
+variant, the successes and how often the label l jumps by more than 5 cm between consecutive
+10 Hz contact samples (the label noise the CPM has to learn). The table in
+`docs/results/README.md` ("The skin's filter") came from
+
+    python docs/results/skin_filter_study.py --objects nonuniform_box
+
+(2 workers, about 3 min per variant). `--targets 2` keeps the first targets only (a quick look).
+"""
+
+import argparse
+import json
+from multiprocessing import get_context
+
+import numpy as np
+
+VARIANTS = {
+    "raw": (0.0, 1e-9, 0.0),
+    "threshold 20 N/m, 10 %": (0.0, 20.0, 0.1),
+    "tau 0.1 s, 20 N/m, 10 %": (0.1, 20.0, 0.1),
+    "tau 0.3 s, 20 N/m, 10 %": (0.3, 20.0, 0.1),
+    "tau 0.3 s, 2 N/m, 2 %": (0.3, 2.0, 0.02),
+    "tau 0.1 s, 2 N/m, 2 % (default)": (0.1, 2.0, 0.02),
+}
+"""name -> (tactile.filter_time_constant, tactile.density_threshold, tactile.relative_threshold)"""
+
+
+def run_variant_trial(job):
+    """(variant, object, friction, target) -> (success, end reason, l jumps > 5 cm, samples)."""
+    import pydrake  # noqa: F401  (before torch, which the campaign module may import)
+
+    from drake_push.experiments.campaign import TrialSpec, run_spec
+
+    name, obj, friction, target = job
+    tau, threshold, relative = VARIANTS[name]
+    overrides = (("tactile.filter_time_constant", tau), ("tactile.density_threshold", threshold),
+                 ("tactile.relative_threshold", relative))
+    result = run_spec(TrialSpec("tactile", obj, friction, target, 0, overrides))
+    contact = result.series["contact"]
+    l = contact[contact[:, 0] > 0, 1]
+    return (bool(result.summary.success), result.summary.end_reason,
+            int(np.sum(np.abs(np.diff(l)) > 0.05)), int(len(l)))
+
+
+def main(argv=None) -> int:
+    from drake_push.experiments.campaign import TT_TARGETS
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="nonuniform_box",
+                        help="comma-separated objects (default nonuniform_box)")
+    parser.add_argument("--variants", default=",".join(VARIANTS),
+                        help=f"comma-separated names from: {', '.join(VARIANTS)}")
+    parser.add_argument("--targets", type=int, default=len(TT_TARGETS),
+                        help="use the first N TT targets (default all 24)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", help="also write the rows to this JSON file")
+    args = parser.parse_args(argv)
+    names = [n.strip() for n in args.variants.split(",") if n.strip()]
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variants {unknown}; expected names from {list(VARIANTS)}")
+    objects = [o.strip() for o in args.objects.split(",") if o.strip()]
+    jobs = [(name, obj, friction, target) for name in names for obj in objects
+            for friction in ("mu1", "mu2") for target in TT_TARGETS[:args.targets]]
+    with get_context("spawn").Pool(args.workers) as pool:
+        results = pool.map(run_variant_trial, jobs, chunksize=1)
+    rows = []
+    print("| skin variant | successes | l jumps > 5 cm | failures |")
+    print("|---|---|---|---|")
+    for name in names:
+        mine = [(job, r) for job, r in zip(jobs, results) if job[0] == name]
+        successes = sum(r[0] for _, r in mine)
+        jumps, samples = sum(r[2] for _, r in mine), sum(r[3] for _, r in mine)
+        failures = [f"{job[1]} {job[2]} {job[3]} {r[1]}" for job, r in mine if not r[0]]
+        rows.append({"variant": name, "successes": successes, "trials": len(mine),
+                     "jumps": jumps, "samples": samples, "failures": failures})
+        print(f"| {name} | {successes}/{len(mine)} | {100.0 * jumps / max(samples, 1):.1f} % of "
+              f"{samples} samples | {'; '.join(failures) or '-'} |")
+    if args.json:
+        with open(args.json, "w") as file:
+            json.dump(rows, file, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
