@@ -56,6 +56,8 @@ def test_rows_table_goal_and_plot_from_recorded_trials(tmp_path):
     for i, (true, paper) in enumerate(verdicts):
         spec = TrialSpec("lidar", "box", "mu1", (2.5, float(i)), overrides=setting.overrides)
         store.add(spec, TrialResult(summary=_summary(true, paper, l_rmse=0.01 * (i + 1))))
+    (folder / "evaluation.json").write_text(json.dumps(
+        {"model": {"model_dir": "/m/cpm", "sha256": {"cle": "ab" * 32, "cte": "cd" * 32}}}))
     row = setting_row(setting, folder)
     assert (row["trials"], row["successes"], row["successes_true"]) == (4, 3, 2)
     assert row["success_rate"] == pytest.approx(0.75)
@@ -63,6 +65,7 @@ def test_rows_table_goal_and_plot_from_recorded_trials(tmp_path):
     text = sweep_markdown([row])
     assert "| LiDAR σ 2 cm, dropout 10 % | 4 | 3/4 = 75.0 % | 2/4 = 50.0 % | 2.50 |" in text
     assert "missed, 75.0 % over 4 trials" in text
+    assert "CPM: `/m/cpm` (cle.pt sha256 abababababab)." in text
     holes = FaultSetting("rgbd", "RGB-D holes 10 %", "rgbd-holes10", (), holes_percent=10.0)
     rows = [row, {**row, "label": holes.label, "system": "rgbd", "holes_percent": 10.0}]
     write_sweep(tmp_path, rows)

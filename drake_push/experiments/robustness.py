@@ -11,7 +11,8 @@ Each LiDAR setting is the `lidar` system with `sensors.lidar.range_noise` = σ (
 setting is one `evaluate` folder (DIR/<setting>, resumable, with evaluation.json) on the same
 trials (default: the paper-nt targets, all objects and frictions). DIR/robustness.md tables the
 success rates (the paper's verdict and by the true contact point) and DIR/robustness.png plots
-them. The CPM is the same throughout (trained at σ = 1 cm, no dropout, no holes).
+them. The CPM is the same throughout; the table names it (folder and cle.pt sha256, from each
+setting's evaluation.json).
 """
 
 import dataclasses
@@ -127,7 +128,7 @@ def sweep_rows(out, settings=()) -> list[dict]:
 
 def setting_row(setting: FaultSetting, folder) -> dict:
     """The success counts and estimate quality of one finished setting folder."""
-    from drake_push.experiments.report import paper_success
+    from drake_push.experiments.report import paper_success, read_evaluation_info
     from drake_push.experiments.store import TrialStore
 
     summaries = [r.summary for r in TrialStore(folder).records().values()]
@@ -145,7 +146,13 @@ def setting_row(setting: FaultSetting, folder) -> dict:
             "success_rate_true": true / n if n else float("nan"),
             "errors": sum(s.end_reason == "error" for s in summaries),
             "l_rmse_m": float(np.mean(rmse)) if rmse else float("nan"),
-            "presence_accuracy": float(np.mean(presence)) if presence else float("nan")}
+            "presence_accuracy": float(np.mean(presence)) if presence else float("nan"),
+            "model": read_evaluation_info(folder).get("model", {})}
+
+
+def _model_name(model: dict) -> str:
+    sha = model.get("sha256", {}).get("cle", "")
+    return f"`{model.get('model_dir', '?')}` (cle.pt sha256 {sha[:12] or '?'})"
 
 
 def sweep_markdown(rows) -> str:
@@ -153,8 +160,7 @@ def sweep_markdown(rows) -> str:
     lines = ["# Sensor-fault sweep", "",
              "Success of the CPM-driven robot per sensor setting, the paper's way (the "
              "estimated contact point reached the target; the controller stopped there) and "
-             "by the true contact point. The CPM was trained at σ = 1 cm without dropout or "
-             "holes.", "",
+             "by the true contact point.", "",
              "| setting | trials | success (paper) | success (true contact) | l̂ RMSE (cm) | "
              "presence acc. | errors |", "|---|---|---|---|---|---|---|"]
     for row in rows:
@@ -163,6 +169,9 @@ def sweep_markdown(rows) -> str:
             f"{100 * row['success_rate']:.1f} % | {row['successes_true']}/{row['trials']} = "
             f"{100 * row['success_rate_true']:.1f} % | {100 * row['l_rmse_m']:.2f} | "
             f"{100 * row['presence_accuracy']:.1f} % | {row['errors']} |")
+    models = list(dict.fromkeys(_model_name(r["model"]) for r in rows if r.get("model")))
+    if models:
+        lines[2] += " CPM: " + "; ".join(models) + "."
     goal = [r for r in rows if r["system"] == "lidar" and r["noise_cm"] == GOAL["noise_cm"]
             and r["dropout_percent"] == GOAL["dropout_percent"]]
     lines.append("")
