@@ -4,7 +4,8 @@ Runs the tactile RPS on the TT grid (24 targets x mu1, mu2) of the chosen object
 variant (filter time constant s, density threshold N/m, relative threshold) and prints, per
 variant, the successes and how often the label l jumps by more than 5 cm between consecutive
 10 Hz contact samples (the label noise the CPM has to learn). The table in
-`docs/results/README.md` ("The skin's filter") came from
+`docs/results/README.md` ("The skin's filter") came from the same runs, made with a one-off
+version of this script; the command for all of them is
 
     python docs/results/skin_filter_study.py --objects nonuniform_box
 
@@ -19,11 +20,11 @@ import numpy as np
 
 VARIANTS = {
     "raw": (0.0, 1e-9, 0.0),
-    "threshold 20 N/m, 10 %": (0.0, 20.0, 0.1),
-    "tau 0.1 s, 20 N/m, 10 %": (0.1, 20.0, 0.1),
-    "tau 0.3 s, 20 N/m, 10 %": (0.3, 20.0, 0.1),
-    "tau 0.3 s, 2 N/m, 2 %": (0.3, 2.0, 0.02),
-    "tau 0.1 s, 2 N/m, 2 % (default)": (0.1, 2.0, 0.02),
+    "thr20": (0.0, 20.0, 0.1),
+    "tau0.1-thr20": (0.1, 20.0, 0.1),
+    "tau0.3-thr20": (0.3, 20.0, 0.1),
+    "tau0.3-thr2": (0.3, 2.0, 0.02),
+    "default": (0.1, 2.0, 0.02),
 }
 """name -> (tactile.filter_time_constant, tactile.density_threshold, tactile.relative_threshold)"""
 
@@ -68,8 +69,9 @@ def main(argv=None) -> int:
     with get_context("spawn").Pool(args.workers) as pool:
         results = pool.map(run_variant_trial, jobs, chunksize=1)
     rows = []
-    print("| skin variant | successes | l jumps > 5 cm | failures |")
-    print("|---|---|---|---|")
+    print("| skin variant | τ (s), threshold (N/m), share of peak | successes | l jumps > 5 cm | "
+          "failures |")
+    print("|---|---|---|---|---|")
     for name in names:
         mine = [(job, r) for job, r in zip(jobs, results) if job[0] == name]
         successes = sum(r[0] for _, r in mine)
@@ -77,8 +79,10 @@ def main(argv=None) -> int:
         failures = [f"{job[1]} {job[2]} {job[3]} {r[1]}" for job, r in mine if not r[0]]
         rows.append({"variant": name, "successes": successes, "trials": len(mine),
                      "jumps": jumps, "samples": samples, "failures": failures})
-        print(f"| {name} | {successes}/{len(mine)} | {100.0 * jumps / max(samples, 1):.1f} % of "
-              f"{samples} samples | {'; '.join(failures) or '-'} |")
+        settings = ", ".join(f"{v:g}" for v in VARIANTS[name])
+        print(f"| {name} | {settings} | {successes}/{len(mine)} | "
+              f"{100.0 * jumps / max(samples, 1):.1f} % of {samples} samples | "
+              f"{'; '.join(failures) or '-'} |")
     if args.json:
         with open(args.json, "w") as file:
             json.dump(rows, file, indent=2)
