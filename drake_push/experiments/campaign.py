@@ -761,6 +761,7 @@ def run_campaign(specs, out, executor=None, progress: bool = True,
     from tqdm import tqdm
 
     from drake_push.experiments.store import TrialStore
+    from drake_push.experiments.trial import paper_success
     from drake_push.io import write_text_atomic
 
     specs = unique_specs(specs)
@@ -781,8 +782,7 @@ def run_campaign(specs, out, executor=None, progress: bool = True,
             done = list(summaries.values())
             counts = {"success": f"{sum(s.success for s in done)}/{len(done)}"}
             if any(_estimated_differs(s) for s in done):
-                counts["success_estimated"] = \
-                    f"{sum(_success_estimated(s) for s in done)}/{len(done)}"
+                counts["success_estimated"] = f"{sum(map(paper_success, done))}/{len(done)}"
             bar.set_postfix(**counts, errors=sum(s.end_reason == "error" for s in done),
                             refresh=False)
 
@@ -820,14 +820,11 @@ def _ratio(successes: int, count: int) -> str:
     return f"{successes}/{count}" if count else ""
 
 
-def _success_estimated(summary) -> bool:
-    """The paper's verdict (the estimated contact point reached the target); older records
-    without it count their true verdict."""
-    return summary.success if summary.success_estimated is None else summary.success_estimated
-
-
 def _estimated_differs(summary) -> bool:
-    return _success_estimated(summary) != summary.success
+    """Whether the paper's verdict (`trial.paper_success`) differs from the true one."""
+    from drake_push.experiments.trial import paper_success
+
+    return paper_success(summary) != bool(summary.success)
 
 
 def _success_table(members, verdict) -> list[str]:
@@ -858,6 +855,8 @@ def summary_markdown(finished, total: int | None = None) -> str:
     of successes per object × friction, then the trials that failed with an error. Where a CPM
     drove, so that the paper's verdict (`success_estimated`: the estimated contact point reached
     the target) differs from the true one for some trial, both tables are given."""
+    from drake_push.experiments.trial import paper_success
+
     finished = list(finished)
     total = len(finished) if total is None else total
     successes = sum(s.success for _, s in finished)
@@ -865,7 +864,7 @@ def summary_markdown(finished, total: int | None = None) -> str:
     rate = f" ({100.0 * successes / len(finished):.2f} %)" if finished else ""
     estimated = ""
     if any(_estimated_differs(s) for _, s in finished):
-        count = sum(_success_estimated(s) for _, s in finished)
+        count = sum(paper_success(s) for _, s in finished)
         estimated = (f" by the true contact point; {count} "
                      f"({100.0 * count / len(finished):.2f} %) by the estimated one")
     lines = [f"# Campaign summary: {len(finished)}/{total} trials finished, {successes} "
@@ -882,7 +881,7 @@ def summary_markdown(finished, total: int | None = None) -> str:
         lines += _success_table(members, lambda summary: summary.success)
         lines += ["Success by the estimated contact point (the paper's verdict: the robot "
                   "stopped):", ""]
-        lines += _success_table(members, _success_estimated)
+        lines += _success_table(members, paper_success)
     if errors:
         lines += ["## Errors", ""]
         lines += [f"- `{spec.key}` {spec.name}: {summary.error}" for spec, summary in errors]

@@ -37,7 +37,7 @@ from drake_push.experiments.campaign import (
 from drake_push.experiments.metrics import mean_abs_l
 from drake_push.experiments.store import TrialStore, read_trial
 from drake_push.experiments.system import TrialLimits
-from drake_push.experiments.trial import TrialSummary
+from drake_push.experiments.trial import TrialSummary, paper_success
 from drake_push.io import atomic_path, write_text_atomic
 
 PAPER_COLUMNS = tuple((o, f) for o in PAPER_OBJECTS for f in PAPER_FRICTIONS)
@@ -150,15 +150,6 @@ class Evaluation:
     @property
     def slug(self) -> str:
         return slugify(self.condition)
-
-
-def paper_success(summary: TrialSummary) -> bool:
-    """The paper's verdict: `success_estimated`, or `success` in records without it; False for
-    error trials."""
-    if summary.end_reason == "error":
-        return False
-    verdict = summary.success if summary.success_estimated is None else summary.success_estimated
-    return bool(verdict)
 
 
 def friction_name(friction: str) -> str:

@@ -128,8 +128,9 @@ def sweep_rows(out, settings=()) -> list[dict]:
 
 def setting_row(setting: FaultSetting, folder) -> dict:
     """The success counts and estimate quality of one finished setting folder."""
-    from drake_push.experiments.report import paper_success, read_evaluation_info
+    from drake_push.experiments.report import read_evaluation_info
     from drake_push.experiments.store import TrialStore
+    from drake_push.experiments.trial import paper_success
 
     summaries = [r.summary for r in TrialStore(folder).records().values()]
     n = len(summaries)

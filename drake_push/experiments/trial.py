@@ -85,6 +85,15 @@ class TrialSummary:
                 f"in {self.wall_time:.1f} s ({self.real_time_factor:.1f}x real time)")
 
 
+def paper_success(summary: TrialSummary) -> bool:
+    """The paper's verdict: `success_estimated`, or `success` in records without it; False for
+    error trials."""
+    if summary.end_reason == "error":
+        return False
+    verdict = summary.success if summary.success_estimated is None else summary.success_estimated
+    return bool(verdict)
+
+
 @dataclass
 class TrialResult:
     """The summary plus the time series sampled every `record_period` seconds.
