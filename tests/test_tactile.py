@@ -113,6 +113,16 @@ def test_config_validation():
         TactileSkinConfig(profile_resolution=0.007).validate()
     with pytest.raises(ValueError, match="tactile.density_threshold must be a positive"):
         TactileSkinConfig(density_threshold=0.0).validate()
+    with pytest.raises(ValueError, match="tactile.profile_resolution must divide tactile.taxel"):
+        TactileSkinConfig(profile_resolution=0.04).validate()  # 15 bins for 12 taxels
+
+
+def test_taxel_forces_are_the_sums_of_their_profile_bins():
+    # The skin sums each taxel's 10 bins of 5 mm: the same as binning at 5 cm directly.
+    polygons = patch((0.03, 0.07, 4.0), (-0.29, -0.21, 1.0), (0.11, 0.1137, 2.5))
+    fine = binned_forces(polygons, 0.005)
+    np.testing.assert_allclose(fine.reshape(12, -1).sum(axis=1), binned_forces(polygons, 0.05),
+                               atol=1e-12)
 
 
 def sampled_labels(object_name, yaw_deg=0.0, world_velocity=(0.05, 0.0, 0.0), seconds=12.0):

@@ -79,6 +79,10 @@ class TactileSkinConfig:
             if abs(count - round(count)) > 1e-6:
                 raise ValueError(f"tactile.{name} must divide the bumper width "
                                  f"{2 * BUMPER_HALF_WIDTH} m, got {getattr(self, name)}")
+        if self.num_profile_bins % self.num_taxels:
+            raise ValueError(f"tactile.profile_resolution must divide tactile.taxel_size "
+                             f"{self.taxel_size} m (the taxels sum the profile's bins), got "
+                             f"{self.profile_resolution}")
 
     @property
     def num_taxels(self) -> int:
@@ -241,12 +245,13 @@ class TactileSkin(LeafSystem):
         patch = bumper_patch(self.contact_results_input_port.Eval(context), self._bumper_ids,
                              self._object_ids, self.base_pose_input_port.Eval(context))
         config = self._config
-        density = binned_forces(patch, config.profile_resolution) / config.profile_resolution
+        bin_forces = binned_forces(patch, config.profile_resolution)
+        forces = bin_forces.reshape(config.num_taxels, -1).sum(axis=1)  # bins nest in taxels
+        density = bin_forces / config.profile_resolution
         profile = context.get_discrete_state(self._profile_state).value()
         profile = profile + config.filter_gain * (density - profile)
         threshold = max(config.density_threshold, config.relative_threshold * profile.max())
         kind, l = classify_profile(profile, threshold, config.point_width)
-        forces = binned_forces(patch, config.taxel_size)
         discrete_state.set_value(self._profile_state, profile)
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)
