@@ -12,9 +12,8 @@ force profile, N/m), filters the profile with time constant `filter_time_constan
 region's boundaries where the filtered profile crosses the threshold, interpolated between bins.
 Without the filter and threshold an object that rocks on the compliant bumper, or a box face just
 leaving flush contact, flips the label between its extremes from one sample to the next (e.g.
-+0.10 m and −0.23 m in alternate samples). The defaults are light on purpose: a higher threshold
-hides the lightly loaded end of a line contact and the RPS then pushes the non-uniform box worse
-(docs/results/README.md, "The skin's filter").
++0.10 m and −0.23 m in alternate samples). The defaults are light on purpose: with a higher
+threshold the RPS pushes the non-uniform box worse (docs/results/README.md, "The skin's filter").
 """
 
 
