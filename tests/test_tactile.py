@@ -7,6 +7,7 @@ from drake_push.sensing.tactile import (
     TactileSkinConfig,
     binned_forces,
     classify_profile,
+    filter_and_classify,
 )
 from drake_push.sim.world import ObjectPlacement, WorldConfig
 from sim_helpers import constant_push
@@ -82,6 +83,40 @@ def test_region_at_the_bumper_end_is_bounded_by_the_end():
     assert l == pytest.approx(0.5 * (-0.3 + (-0.2025 + 0.004)))
 
 
+def test_per_bin_thresholds_move_the_crossing():
+    # Bins 20..71 at 100 N/m and 72..79 at 10 N/m. At 20 N/m everywhere the upper crossing is
+    # 80/90 of a bin past bin 71's centre 0.0575; with 5 N/m on bins 72..80 the region runs to the
+    # sign change of density - threshold from +5 (bin 79) to -5 (bin 80): half a bin out.
+    density = profile((20, 71, 100.0), (72, 79, 10.0))
+    assert classify_profile(density, 20.0)[1] == pytest.approx(
+        0.5 * (-0.2015 + 0.0575 + 0.005 * 80 / 90))
+    threshold = np.full(120, 20.0)
+    threshold[72:81] = 5.0
+    kind, l = classify_profile(density, threshold)
+    assert kind == ContactType.LINE
+    assert l == pytest.approx(0.5 * (-0.2015 + (0.0975 + 0.0025)))
+
+
+def test_hysteresis_keeps_a_fading_end_of_a_line_touched():
+    # A line over bins 20..71 at 1000 N/m with its left end (bins 60..71) fading to 15 N/m:
+    # the threshold is 2 % of the peak, 20 N/m. Without hysteresis the end drops out (the
+    # line shrinks to bins 20..59); released at a quarter (5 N/m) it stays touched.
+    loaded = profile((20, 71, 1000.0))
+    fading = profile((20, 59, 1000.0), (60, 71, 15.0))
+    for release, upper in ((1.0, 59), (0.25, 71)):
+        config = TactileSkinConfig(filter_time_constant=0.0, release_fraction=release)
+        prof, touched, kind, l = filter_and_classify(config, np.zeros(120),
+                                                     np.zeros(120, bool), loaded)
+        assert kind == ContactType.LINE and touched[20:72].all() and not touched[72:].any()
+        prof, touched, kind, l = filter_and_classify(config, prof, touched, fading)
+        assert touched.nonzero()[0].max() == upper
+    # A bin never touched must still reach the full threshold: 15 N/m elsewhere stays out.
+    config = TactileSkinConfig(filter_time_constant=0.0, release_fraction=0.25)
+    _, touched, _, _ = filter_and_classify(config, loaded, loaded > 0, fading + profile(
+        (90, 95, 15.0)))
+    assert not touched[90:96].any()
+
+
 def test_binned_forces_share_polygon_force_by_overlap():
     # Taxels are 5 cm from y = -0.30: taxel 6 = [0.00, 0.05), taxel 7 = [0.05, 0.10).
     # A 4 N polygon over [0.03, 0.07] puts 2 N on each; a 1 N polygon within taxel 0.
@@ -113,6 +148,8 @@ def test_config_validation():
         TactileSkinConfig(profile_resolution=0.007).validate()
     with pytest.raises(ValueError, match="tactile.density_threshold must be a positive"):
         TactileSkinConfig(density_threshold=0.0).validate()
+    with pytest.raises(ValueError, match=r"tactile.release_fraction must be a fraction in \(0, 1\]"):
+        TactileSkinConfig(release_fraction=0.0).validate()
     with pytest.raises(ValueError, match="tactile.profile_resolution must divide tactile.taxel"):
         TactileSkinConfig(profile_resolution=0.04).validate()  # 15 bins for 12 taxels
 

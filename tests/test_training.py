@@ -16,8 +16,10 @@ from drake_push.perception.models import scale_windows
 from drake_push.perception.train_cli import DEFAULTS, add_train_command
 from drake_push.perception.training import (
     TrainingConfig,
+    cle_errors_by_flicker,
     cle_errors_by_group,
     contact_metrics,
+    label_flicker_mask,
     train_cpm,
     train_from_dataset,
 )
@@ -152,6 +154,26 @@ def test_cle_errors_by_group_by_hand():
     assert table["box"]["line"]["cle_rmse_m"] == pytest.approx(0.01)
     assert table["cylinder"] == {"point": {"windows": 1, "cle_rmse_m": pytest.approx(0.02),
                                            "median_abs_error_m": pytest.approx(0.02)}}
+
+
+def test_label_flicker_mask_by_hand():
+    # Trial 0: l steady at 0.0, one jump of 0.10 m between windows 5 and 6, steady again.
+    # Trial 1: a 0.04 m step (under 5 cm) and a jump across a window without contact, which
+    # does not count. radius 2 marks windows 3..8 of trial 0 and nothing of trial 1.
+    l_true = np.r_[np.zeros(6), np.full(6, 0.1), 0.0, 0.0, 0.04, 0.04, 0.0, 0.3, 0.3]
+    kind = np.r_[np.full(12, 2), 1, 1, 1, 1, 0, 1, 1]
+    trial = np.r_[np.zeros(12, int), np.ones(7, int)]
+    mask = label_flicker_mask(l_true, kind, trial, jump=0.05, radius=2)
+    np.testing.assert_array_equal(np.flatnonzero(mask), np.arange(3, 9))
+    # A jump between the last window of trial 0 and the first of trial 1 is not a jump.
+    assert not label_flicker_mask(np.r_[0.0, 0.0, 0.5, 0.5], np.ones(4), [0, 0, 1, 1]).any()
+    # Errors: 0.02 on the six flickering windows, 0.01 on the other twelve with contact.
+    error = np.where(mask, 0.02, 0.01)
+    split = cle_errors_by_flicker(l_true + error, l_true, kind, trial, jump=0.05, radius=2)
+    assert split["windows_fraction"] == pytest.approx(6 / 18)
+    assert split["cle_rmse_flicker_m"] == pytest.approx(0.02)
+    assert split["cle_rmse_steady_m"] == pytest.approx(0.01)
+    assert split["squared_error_share"] == pytest.approx(6 * 4 / (6 * 4 + 12 * 1))
 
 
 def test_bad_inputs_are_named(data):

@@ -19,14 +19,25 @@ from multiprocessing import get_context
 import numpy as np
 
 VARIANTS = {
-    "raw": (0.0, 1e-9, 0.0),
-    "thr20": (0.0, 20.0, 0.1),
-    "tau0.1-thr20": (0.1, 20.0, 0.1),
-    "tau0.3-thr20": (0.3, 20.0, 0.1),
-    "tau0.3-thr2": (0.3, 2.0, 0.02),
-    "default": (0.1, 2.0, 0.02),
+    "raw": (0.0, 1e-9, 0.0, 1.0),
+    "thr20": (0.0, 20.0, 0.1, 1.0),
+    "tau0.1-thr20": (0.1, 20.0, 0.1, 1.0),
+    "tau0.3-thr20": (0.3, 20.0, 0.1, 1.0),
+    "tau0.3-thr2": (0.3, 2.0, 0.02, 1.0),
+    "tau0.1-thr2": (0.1, 2.0, 0.02, 1.0),
+    "tau0.1-thr2-abs": (0.1, 2.0, 0.0, 1.0),
+    "tau0.1-thr2-hyst0.25": (0.1, 2.0, 0.02, 0.25),
+    "tau0.1-thr2-hyst0.1": (0.1, 2.0, 0.02, 0.1),
+    "tau0.1-thr2-abs-hyst0.25": (0.1, 2.0, 0.0, 0.25),
+    "tau0.2-thr2-hyst0.25": (0.2, 2.0, 0.02, 0.25),
+    "tau0.3-thr2-hyst0.25": (0.3, 2.0, 0.02, 0.25),
+    "tau0.3-thr2-abs-hyst0.25": (0.3, 2.0, 0.0, 0.25),
+    "tau0.5-thr2-abs-hyst0.25": (0.5, 2.0, 0.0, 0.25),
+    "tau0.1-thr2-abs-hyst0.01": (0.1, 2.0, 0.0, 0.01),
+    "tau0.1-thr2-abs-hyst0.001": (0.1, 2.0, 0.0, 0.001),
 }
-"""name -> (tactile.filter_time_constant, tactile.density_threshold, tactile.relative_threshold)"""
+"""name -> (tactile.filter_time_constant, tactile.density_threshold, tactile.relative_threshold,
+tactile.release_fraction)"""
 
 
 def run_variant_trial(job):
@@ -36,9 +47,9 @@ def run_variant_trial(job):
     from drake_push.experiments.campaign import TrialSpec, run_spec
 
     name, obj, friction, target = job
-    tau, threshold, relative = VARIANTS[name]
+    tau, threshold, relative, release = VARIANTS[name]
     overrides = (("tactile.filter_time_constant", tau), ("tactile.density_threshold", threshold),
-                 ("tactile.relative_threshold", relative))
+                 ("tactile.relative_threshold", relative), ("tactile.release_fraction", release))
     result = run_spec(TrialSpec("tactile", obj, friction, target, 0, overrides))
     contact = result.series["contact"]
     l = contact[contact[:, 0] > 0, 1]

@@ -93,6 +93,13 @@ def cmd_train(args) -> int:
         print(f"  {name}: " + ", ".join(
             f"{kind} {row['windows']} windows CLE RMSE {row['cle_rmse_m'] * 100:.1f} cm "
             f"(median {row['median_abs_error_m'] * 100:.1f} cm)" for kind, row in by_type.items()))
+    flicker = m.get("label_flicker")
+    if flicker:
+        print(f"  {flicker['windows_fraction'] * 100:.1f} % of the contact windows are within "
+              f"{flicker['radius_windows']} windows of a label jump > {flicker['jump_m'] * 100:g} "
+              f"cm and hold {flicker['squared_error_share'] * 100:.0f} % of the squared error: "
+              f"CLE RMSE {flicker['cle_rmse_flicker_m'] * 100:.2f} cm there, "
+              f"{flicker['cle_rmse_steady_m'] * 100:.2f} cm elsewhere")
     print(f"wrote {args.out / 'model.json'}, {args.out / 'cle.pt'}, {args.out / 'cte.pt'}, "
           f"{args.out / 'training_curves.png'}")
     return 0

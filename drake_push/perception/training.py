@@ -190,6 +190,49 @@ def cle_errors_by_group(l_raw_pred, l_true, type_true, groups) -> dict:
     return table
 
 
+def label_flicker_mask(l_true, type_true, trial, jump: float = 0.05,
+                       radius: int = 10) -> np.ndarray:
+    """Windows whose label flickers: within `radius` windows (10 = 1 s at 10 Hz) of a jump of l
+    by more than `jump` (m) between consecutive contact windows of the same trial. `trial`
+    gives each window's trial; a trial's windows are consecutive and in time order."""
+    l_true, type_true, trial = (np.asarray(a) for a in (l_true, type_true, trial))
+    mask = np.zeros(len(l_true), bool)
+    for start, stop in _runs(trial):
+        l, touching = l_true[start:stop], type_true[start:stop] > 0
+        jumps = np.flatnonzero((np.abs(np.diff(l)) > jump) & touching[1:] & touching[:-1])
+        near = np.zeros(stop - start + 1, int)  # +1 at [j - radius, j + 1 + radius]
+        np.add.at(near, np.clip(jumps - radius, 0, None), 1)
+        np.add.at(near, np.clip(jumps + 2 + radius, None, stop - start), -1)
+        mask[start:stop] = np.cumsum(near)[:-1] > 0
+    return mask
+
+
+def _runs(values: np.ndarray):
+    """(start, stop) of each run of equal consecutive values."""
+    edges = np.flatnonzero(np.diff(values)) + 1
+    return zip(np.r_[0, edges], np.r_[edges, len(values)])
+
+
+def cle_errors_by_flicker(l_raw_pred, l_true, type_true, trial, jump: float = 0.05,
+                          radius: int = 10) -> dict:
+    """The CLE over the contact windows split by `label_flicker_mask`: the flickering windows'
+    share of them and of the squared error, and the RMSE (m) inside and outside."""
+    flicker = label_flicker_mask(l_true, type_true, trial, jump, radius)
+    touching = np.asarray(type_true) > 0
+    error = np.asarray(l_raw_pred, dtype=np.float64) - np.asarray(l_true, dtype=np.float64)
+    squared = error[touching] ** 2
+    flicker = flicker[touching]
+
+    def rmse(chosen):
+        return float(np.sqrt(np.mean(squared[chosen]))) if chosen.any() else float("nan")
+
+    return {"jump_m": jump, "radius_windows": radius,
+            "windows_fraction": float(flicker.mean()) if flicker.size else float("nan"),
+            "squared_error_share": float(squared[flicker].sum() / squared.sum())
+            if squared.sum() > 0 else float("nan"),
+            "cle_rmse_flicker_m": rmse(flicker), "cle_rmse_steady_m": rmse(~flicker)}
+
+
 def evaluate_cpm(model: CpmModel, X, l, kind) -> dict:
     """`contact_metrics` of `model` on the windows X (N, T, S) with labels l (m) and type."""
     X, l, kind = check_split(X, l, kind, "evaluation windows", model.descriptor.S)
@@ -476,6 +519,9 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
         result.metrics["by_object"] = cle_errors_by_group(
             l_raw, arrays[f"{key}/l_val"], arrays[f"{key}/type_val"],
             np.asarray(objects)[arrays[f"{key}/trial_val"]])
+        result.metrics["label_flicker"] = cle_errors_by_flicker(
+            l_raw, arrays[f"{key}/l_val"], arrays[f"{key}/type_val"],
+            arrays[f"{key}/trial_val"])
     save_cpm(result.model, model_dir)
     if curves:
         plot_training_curves(result.cle_history, result.cte_history,

@@ -58,6 +58,9 @@ class TactileSkinConfig:
     relative_threshold: float = 0.02
     """The threshold is at least this fraction of the filtered profile's peak, so that a strong
     contact sliding along the bumper does not leave a trail above an absolute threshold."""
+    release_fraction: float = 0.25
+    """Hysteresis: a bin already touched stays touched down to this fraction of the threshold
+    (1 = none). It keeps the lightly loaded end of a line contact from blinking in and out."""
 
     def validate(self) -> None:
         for name in ("period", "point_width", "taxel_size", "taxel_threshold",
@@ -65,6 +68,10 @@ class TactileSkinConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"tactile.{name} must be a positive number, got {value!r}")
+        release = self.release_fraction
+        if not (isinstance(release, (int, float)) and 0 < release <= 1):
+            raise ValueError(f"tactile.release_fraction must be a fraction in (0, 1], got "
+                             f"{release!r}")
         if not (isinstance(self.relative_threshold, (int, float))
                 and 0 <= self.relative_threshold < 1):
             raise ValueError(f"tactile.relative_threshold must be a fraction in [0, 1), got "
@@ -128,18 +135,20 @@ def binned_forces(patch: ContactPatch, bin_size: float = 0.05) -> np.ndarray:
     return patch.force @ share
 
 
-def classify_profile(density: np.ndarray, threshold: float,
+def classify_profile(density: np.ndarray, threshold,
                      point_width: float = 0.05) -> tuple[ContactType, float]:
     """The paper's 5 cm rule on a force profile: (type, l) of the region where `density` (N/m,
-    equal bins spanning the bumper from −y to +y) reaches `threshold`. Each boundary is where
-    the profile crosses the threshold, linearly interpolated between bin centres (the bumper's
-    ends bound it). A region narrower than `point_width` is a point at its density-weighted
-    mean, a wider one (or several spanning more) a line at the mean of the two boundaries.
-    No bin at the threshold gives (NONE, 0); `threshold` must be positive."""
-    if not threshold > 0:
+    equal bins spanning the bumper from −y to +y) reaches `threshold` (N/m, one value or one per
+    bin). Each boundary is where density − threshold changes sign, linearly interpolated between
+    bin centres (the bumper's ends bound it). A region narrower than `point_width` is a point at
+    its density-weighted mean, a wider one (or several spanning more) a line at the mean of the
+    two boundaries. No bin at its threshold gives (NONE, 0); thresholds must be positive."""
+    threshold = np.broadcast_to(np.asarray(threshold, dtype=float), np.shape(density))
+    if not np.all(threshold > 0):
         raise ValueError(f"the contact threshold must be a positive density (N/m), got "
-                         f"{threshold!r}")
-    active = np.flatnonzero(density >= threshold)
+                         f"{threshold.min()!r}")
+    excess = density - threshold
+    active = np.flatnonzero(excess >= 0)
     if active.size == 0:
         return ContactType.NONE, 0.0
     size = 2 * BUMPER_HALF_WIDTH / len(density)
@@ -148,7 +157,7 @@ def classify_profile(density: np.ndarray, threshold: float,
     def boundary(inside: int, outside: int) -> float:
         if outside < 0 or outside >= len(density):
             return math.copysign(BUMPER_HALF_WIDTH, outside - inside)
-        fraction = (density[inside] - threshold) / (density[inside] - density[outside])
+        fraction = excess[inside] / (excess[inside] - excess[outside])
         return float(centres[inside] + fraction * (centres[outside] - centres[inside]))
 
     low, high = boundary(active[0], active[0] - 1), boundary(active[-1], active[-1] + 1)
@@ -156,6 +165,18 @@ def classify_profile(density: np.ndarray, threshold: float,
         weights = density[active]
         return ContactType.POINT, float(np.dot(weights, centres[active]) / weights.sum())
     return ContactType.LINE, 0.5 * (low + high)
+
+
+def filter_and_classify(config: TactileSkinConfig, profile: np.ndarray, touched: np.ndarray,
+                        density: np.ndarray):
+    """One skin sample: filters the new force `density` (N/m per bin) into the previous filtered
+    `profile`, thresholds it with hysteresis given the bins `touched` at the previous sample, and
+    applies the 5 cm rule. Returns (profile, touched, type, l)."""
+    profile = profile + config.filter_gain * (density - profile)
+    threshold = max(config.density_threshold, config.relative_threshold * profile.max())
+    threshold = np.where(touched, config.release_fraction * threshold, threshold)
+    kind, l = classify_profile(profile, threshold, config.point_width)
+    return profile, profile >= threshold, kind, l
 
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
@@ -230,6 +251,7 @@ class TactileSkin(LeafSystem):
         self._active_state = self.DeclareDiscreteState(n)
         self._force_state = self.DeclareDiscreteState(1)
         self._profile_state = self.DeclareDiscreteState(config.num_profile_bins)
+        self._touched_state = self.DeclareDiscreteState(config.num_profile_bins)
         self.contact_output_port = self.DeclareStateOutputPort("contact", self._contact_state)
         self.taxels_output_port = self.DeclareStateOutputPort("taxels", self._taxel_state)
         self.taxels_active_output_port = self.DeclareStateOutputPort(
@@ -246,12 +268,12 @@ class TactileSkin(LeafSystem):
         config = self._config
         bin_forces = binned_forces(patch, config.profile_resolution)
         forces = bin_forces.reshape(config.num_taxels, -1).sum(axis=1)  # bins nest in taxels
-        density = bin_forces / config.profile_resolution
-        profile = context.get_discrete_state(self._profile_state).value()
-        profile = profile + config.filter_gain * (density - profile)
-        threshold = max(config.density_threshold, config.relative_threshold * profile.max())
-        kind, l = classify_profile(profile, threshold, config.point_width)
+        profile, touched, kind, l = filter_and_classify(
+            config, context.get_discrete_state(self._profile_state).value(),
+            context.get_discrete_state(self._touched_state).value() > 0.5,
+            bin_forces / config.profile_resolution)
         discrete_state.set_value(self._profile_state, profile)
+        discrete_state.set_value(self._touched_state, touched.astype(float))
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)
         discrete_state.set_value(self._active_state,
