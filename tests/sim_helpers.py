@@ -9,9 +9,10 @@ from drake_push.sensing.tactile import TactileSkin, TactileSkinConfig
 from drake_push.sim.world import WorldConfig, add_world
 
 
-def constant_push(world_config: WorldConfig, world_velocity=(0.05, 0.0, 0.0)):
+def constant_push(world_config: WorldConfig, world_velocity=(0.05, 0.0, 0.0),
+                  skin_config: TactileSkinConfig | None = None):
     """(simulator, world, skin): the base driven at a constant joint velocity [ẋ, ẏ, θ̇] with
-    the tactile skin attached."""
+    the tactile skin (default configuration unless given) attached."""
     builder = DiagramBuilder()
     world = add_world(builder, world_config)
     source = builder.AddSystem(ConstantVectorSource(np.r_[np.zeros(3), world_velocity]))
@@ -19,7 +20,7 @@ def constant_push(world_config: WorldConfig, world_velocity=(0.05, 0.0, 0.0)):
     pose = builder.AddSystem(MatrixGain(np.hstack([np.eye(3), np.zeros((3, 3))])))
     builder.Connect(world.plant.get_state_output_port(world.base), pose.get_input_port())
     skin = builder.AddSystem(TactileSkin(world.bumper_geometries, world.object_geometries,
-                                         TactileSkinConfig()))
+                                         skin_config or TactileSkinConfig()))
     builder.Connect(world.plant.get_contact_results_output_port(),
                     skin.contact_results_input_port)
     builder.Connect(pose.get_output_port(), skin.base_pose_input_port)

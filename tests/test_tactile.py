@@ -162,10 +162,11 @@ def test_taxel_forces_are_the_sums_of_their_profile_bins():
                                atol=1e-12)
 
 
-def sampled_labels(object_name, yaw_deg=0.0, world_velocity=(0.05, 0.0, 0.0), seconds=12.0):
+def sampled_labels(object_name, yaw_deg=0.0, world_velocity=(0.05, 0.0, 0.0), seconds=12.0,
+                   skin_config=None):
     simulator, world, skin = constant_push(
         WorldConfig(object=object_name, placement=ObjectPlacement(yaw_deg=yaw_deg)),
-        world_velocity)
+        world_velocity, skin_config)
     root = simulator.get_context()
     skin_context = skin.GetMyContextFromRoot(root)
     plant_context = world.plant.GetMyContextFromRoot(root)
@@ -199,6 +200,18 @@ def test_cylinder_stays_a_point_while_the_base_turns():
     assert np.mean(labels[:, 0] == ContactType.POINT) >= 0.95
 
 
+def test_cylinder_sliding_along_the_bumper_stays_a_point():
+    # The base slides sideways at 3 cm/s while pushing, so the contact runs along the bumper.
+    # The default filter, threshold and hysteresis keep it a point; a 0.3 s filter leaves a
+    # trail wider than 5 cm behind it and reads a line most of the time.
+    sliding = (0.05, 0.03, 0.0)
+    labels = sampled_labels("cylinder", world_velocity=sliding, seconds=10.0)
+    assert np.mean(labels[:, 0] == ContactType.POINT) >= 0.95
+    slow = sampled_labels("cylinder", world_velocity=sliding, seconds=10.0,
+                          skin_config=TactileSkinConfig(filter_time_constant=0.3))
+    assert np.mean(slow[:, 0] == ContactType.POINT) < 0.5
+
+
 def test_face_on_box_line_spans_the_box_face():
     # The 0.40 m face centred at y = 0: the line's boundaries give l = 0 and every taxel that
     # the face covers (taxels 2..9 for y in [-0.2, 0.2]) carries force.
@@ -213,14 +226,15 @@ def test_face_on_box_line_spans_the_box_face():
 
 def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
     """The non-uniform box rocks on the compliant bumper in this push: with the raw rule its
-    line label jumps by > 5 cm in about 80 % of consecutive samples, the default filter and
-    threshold halve that (about 39 % over the first 40 s)."""
+    line label jumps by > 5 cm in about 80 % of consecutive samples over the first 40 s, the
+    filter and threshold halve that (39 %) and the hysteresis brings it to about 30 %."""
     from drake_push.experiments.campaign import TrialSpec, run_spec
 
     raw = (("tactile.filter_time_constant", 0.0), ("tactile.density_threshold", 1e-9),
-           ("tactile.relative_threshold", 0.0))
+           ("tactile.relative_threshold", 0.0), ("tactile.release_fraction", 1.0))
     fractions = {}
-    for name, overrides in (("raw", raw), ("default", ())):
+    for name, overrides in (("raw", raw), ("no hysteresis", (("tactile.release_fraction", 1.0),)),
+                            ("default", ())):
         spec = TrialSpec("tactile", "nonuniform_box", "mu2", (3.0, 3.0), 0,
                          overrides + (("trial.max_time", 40.0),))
         contact = run_spec(spec).series["contact"]
@@ -228,7 +242,8 @@ def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
         assert len(l) > 300
         fractions[name] = np.mean(np.abs(np.diff(l)) > 0.05)
     assert fractions["raw"] > 0.6
-    assert fractions["default"] < 0.5 * fractions["raw"]
+    assert fractions["no hysteresis"] < 0.5 * fractions["raw"]
+    assert fractions["default"] < 0.85 * fractions["no hysteresis"]
 
 
 def test_profile_threshold_must_be_positive():

@@ -235,6 +235,9 @@ def test_train_command_writes_the_model_folder(tmp_path, capsys):
     assert len(sidecar["training"]["history"]["cte"]["val_loss"]) == 2
     assert sidecar["descriptor"]["kind"] == "lidar" and sidecar["descriptor"]["window"] == 20
     assert set(sidecar["metrics"]) >= {"cle_rmse_m", "cte_accuracy", "presence_accuracy"}
+    flicker = sidecar["metrics"]["label_flicker"]
+    assert 0 <= flicker["windows_fraction"] <= 1 and flicker["jump_m"] == 0.05
+    assert "of a label jump > 5 cm" in captured.out
 
 
 def test_train_from_dataset_errors(tmp_path):

@@ -1,15 +1,16 @@
 """How the skin's filter and threshold trade label steadiness against pushing success.
 
 Runs the tactile RPS on the TT grid (24 targets x mu1, mu2) of the chosen objects for each skin
-variant (filter time constant s, density threshold N/m, relative threshold) and prints, per
-variant, the successes and how often the label l jumps by more than 5 cm between consecutive
-10 Hz contact samples (the label noise the CPM has to learn). The table in
-`docs/results/README.md` ("The skin's filter") came from the same runs, made with a one-off
-version of this script; the command for all of them is
+variant (filter time constant s, density threshold N/m, relative threshold, release fraction)
+and prints, per variant, the successes and how often the label l jumps by more than 5 cm between
+consecutive 10 Hz contact samples (the label noise the CPM has to learn). The table in
+`docs/results/README.md` ("The skin's filter") lists which rows came from this script, e.g.
 
-    python docs/results/skin_filter_study.py --objects nonuniform_box
+    python docs/results/skin_filter_study.py --objects nonuniform_box \
+        --variants tau0.1-thr2,tau0.1-thr2-hyst0.25
 
-(2 workers, about 3 min per variant). `--targets 2` keeps the first targets only (a quick look).
+(2 workers, about 1.5 min per variant for the non-uniform box). `--targets 2` keeps the first
+targets only (a quick look).
 """
 
 import argparse

@@ -8,12 +8,15 @@ The region here is where the bumper's line force density exceeds `density_thresh
 `relative_threshold` of its peak) after a first-order low-pass filter, as on the real robot,
 whose taxels are "low-pass filtered and thresholded" (REFERENCE.md §1). Each sample spreads the
 hydroelastic bumper–object polygons over `profile_resolution`-wide bins along the bumper (the
-force profile, N/m), filters the profile with time constant `filter_time_constant` and finds the
-region's boundaries where the filtered profile crosses the threshold, interpolated between bins.
+force profile, N/m), filters the profile with time constant `filter_time_constant`, thresholds it
+with hysteresis (a touched bin is released only below `release_fraction` of the threshold) and
+finds the region's boundaries where the filtered profile crosses the threshold, interpolated
+between bins.
 Without the filter and threshold an object that rocks on the compliant bumper, or a box face just
 leaving flush contact, flips the label between its extremes from one sample to the next (e.g.
 +0.10 m and −0.23 m in alternate samples). The defaults are light on purpose: with a higher
-threshold the RPS pushes the non-uniform box worse (docs/results/README.md, "The skin's filter").
+threshold or a slower filter the RPS pushes the non-uniform box worse, and a slower filter turns
+a point sliding along the bumper into a line (docs/results/README.md, "The skin's filter").
 """
 
 
