@@ -80,6 +80,10 @@ def test_shipped_model_is_the_default_and_matches_the_lidar_descriptor():
     # and the CLE's error per object and true type
     assert set(metrics["by_object"]) == {"box", "cylinder", "nonuniform_box"}
     assert metrics["by_object"]["cylinder"]["point"]["cle_rmse_m"] < 0.02
+    # and split by label flicker: most of the squared error lies within 1 s of a label jump
+    flicker = metrics["label_flicker"]
+    assert flicker["squared_error_share"] > 0.5 > flicker["windows_fraction"]
+    assert flicker["cle_rmse_steady_m"] < 0.5 * metrics["cle_rmse_m"]
 
 
 def test_lidar_cpm_with_the_shipped_model_pushes_the_box_to_a_near_target():

@@ -202,11 +202,13 @@ def test_cylinder_stays_a_point_while_the_base_turns():
 
 def test_cylinder_sliding_along_the_bumper_stays_a_point():
     # The base slides sideways at 3 cm/s while pushing, so the contact runs along the bumper.
-    # The default filter, threshold and hysteresis keep it a point; a 0.3 s filter leaves a
-    # trail wider than 5 cm behind it and reads a line most of the time.
+    # The default filter and threshold keep it a point, with hysteresis too; a 0.3 s filter
+    # leaves a trail wider than 5 cm behind it and reads a line most of the time.
     sliding = (0.05, 0.03, 0.0)
-    labels = sampled_labels("cylinder", world_velocity=sliding, seconds=10.0)
-    assert np.mean(labels[:, 0] == ContactType.POINT) >= 0.95
+    for config in (None, TactileSkinConfig(release_fraction=0.25)):
+        labels = sampled_labels("cylinder", world_velocity=sliding, seconds=10.0,
+                                skin_config=config)
+        assert np.mean(labels[:, 0] == ContactType.POINT) >= 0.95
     slow = sampled_labels("cylinder", world_velocity=sliding, seconds=10.0,
                           skin_config=TactileSkinConfig(filter_time_constant=0.3))
     assert np.mean(slow[:, 0] == ContactType.POINT) < 0.5
@@ -227,14 +229,15 @@ def test_face_on_box_line_spans_the_box_face():
 def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
     """The non-uniform box rocks on the compliant bumper in this push: with the raw rule its
     line label jumps by > 5 cm in about 80 % of consecutive samples over the first 40 s, the
-    filter and threshold halve that (39 %) and the hysteresis brings it to about 30 %."""
+    default filter and threshold halve that (39 %) and hysteresis (release at a quarter of the
+    threshold) brings it to about 30 %."""
     from drake_push.experiments.campaign import TrialSpec, run_spec
 
     raw = (("tactile.filter_time_constant", 0.0), ("tactile.density_threshold", 1e-9),
-           ("tactile.relative_threshold", 0.0), ("tactile.release_fraction", 1.0))
+           ("tactile.relative_threshold", 0.0))
     fractions = {}
-    for name, overrides in (("raw", raw), ("no hysteresis", (("tactile.release_fraction", 1.0),)),
-                            ("default", ())):
+    for name, overrides in (("raw", raw), ("default", ()),
+                            ("hysteresis", (("tactile.release_fraction", 0.25),))):
         spec = TrialSpec("tactile", "nonuniform_box", "mu2", (3.0, 3.0), 0,
                          overrides + (("trial.max_time", 40.0),))
         contact = run_spec(spec).series["contact"]
@@ -242,8 +245,8 @@ def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
         assert len(l) > 300
         fractions[name] = np.mean(np.abs(np.diff(l)) > 0.05)
     assert fractions["raw"] > 0.6
-    assert fractions["no hysteresis"] < 0.5 * fractions["raw"]
-    assert fractions["default"] < 0.85 * fractions["no hysteresis"]
+    assert fractions["default"] < 0.5 * fractions["raw"]
+    assert fractions["hysteresis"] < 0.85 * fractions["default"]
 
 
 def test_profile_threshold_must_be_positive():

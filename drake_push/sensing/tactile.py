@@ -9,9 +9,9 @@ The region here is where the bumper's line force density exceeds `density_thresh
 whose taxels are "low-pass filtered and thresholded" (REFERENCE.md §1). Each sample spreads the
 hydroelastic bumper–object polygons over `profile_resolution`-wide bins along the bumper (the
 force profile, N/m), filters the profile with time constant `filter_time_constant`, thresholds it
-with hysteresis (a touched bin is released only below `release_fraction` of the threshold) and
-finds the region's boundaries where the filtered profile crosses the threshold, interpolated
-between bins.
+(optionally with hysteresis: a touched bin is released only below `release_fraction` of the
+threshold) and finds the region's boundaries where the filtered profile crosses the threshold,
+interpolated between bins.
 Without the filter and threshold an object that rocks on the compliant bumper, or a box face just
 leaving flush contact, flips the label between its extremes from one sample to the next (e.g.
 +0.10 m and −0.23 m in alternate samples). The defaults are light on purpose: with a higher
@@ -61,9 +61,10 @@ class TactileSkinConfig:
     relative_threshold: float = 0.02
     """The threshold is at least this fraction of the filtered profile's peak, so that a strong
     contact sliding along the bumper does not leave a trail above an absolute threshold."""
-    release_fraction: float = 0.25
+    release_fraction: float = 1.0
     """Hysteresis: a bin already touched stays touched down to this fraction of the threshold
-    (1 = none). It keeps the lightly loaded end of a line contact from blinking in and out."""
+    (1 = none, the default). 0.25 halves the non-uniform box's label flicker, but the CPM
+    trained on it pushed worse (docs/results/README.md, "The skin's filter")."""
 
     def validate(self) -> None:
         for name in ("period", "point_width", "taxel_size", "taxel_threshold",
