@@ -6,8 +6,9 @@ runs the CPM on its LiDAR windows and writes a PNG: the whole push on top (label
 windows `label_flicker_mask` marks), a few seconds of it below with the RPS's v_y. It prints the
 CLE RMSE inside and outside the flickering windows of that push.
 
-    python docs/results/label_flicker.py --campaign /work/data/repro4/run/data/paper-val \\
-        --object nonuniform_box --friction mu2 --target 3,3 --out docs/results/label_flicker.png
+    python docs/results/label_flicker.py --campaign /work/data/repro3/run/data/paper-val \\
+        --object nonuniform_box --friction mu2 --target 3 3 --zoom 25 31 \\
+        --out docs/results/label_flicker.png
 """
 
 import argparse
@@ -19,6 +20,7 @@ import numpy as np
 def main(argv=None) -> int:
     import pydrake  # noqa: F401  (before torch)
 
+    from drake_push.arguments import finite_float
     from drake_push.experiments.store import TrialStore, load_trial
     from drake_push.io import atomic_path
     from drake_push.perception.checkpoint import load_cpm
@@ -34,12 +36,13 @@ def main(argv=None) -> int:
                         help="CPM folder (default: the shipped models/cpm)")
     parser.add_argument("--object", default="nonuniform_box")
     parser.add_argument("--friction", default="mu2")
-    parser.add_argument("--target", default="3,3", help="x,y of the trial's target (m)")
-    parser.add_argument("--zoom", default="20,26", help="start,end (s) of the lower plot")
+    parser.add_argument("--target", nargs=2, type=finite_float, default=[3.0, 3.0],
+                        metavar=("X", "Y"), help="the trial's target (m)")
+    parser.add_argument("--zoom", nargs=2, type=finite_float, default=[25.0, 31.0],
+                        metavar=("START", "END"), help="time span of the lower plot (s)")
     parser.add_argument("--out", type=Path, default=Path("label_flicker.png"))
     args = parser.parse_args(argv)
-    target = tuple(float(v) for v in args.target.split(","))
-    zoom = tuple(float(v) for v in args.zoom.split(","))
+    target, zoom = tuple(args.target), tuple(args.zoom)
 
     records = TrialStore(args.campaign).records().values()
     chosen = [r for r in records if r.spec.object == args.object

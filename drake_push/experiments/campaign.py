@@ -873,15 +873,15 @@ def summary_markdown(finished, total: int | None = None) -> str:
     for spec, summary in finished:
         groups.setdefault(_group_label(spec), []).append((spec, summary))
     for label, members in groups.items():
+        both = any(_estimated_differs(s) for _, s in members)
         lines += [f"## {label}", ""]
-        if not any(_estimated_differs(s) for _, s in members):
-            lines += _success_table(members, lambda summary: summary.success)
-            continue
-        lines += ["Success by the true contact point (skin):", ""]
+        if both:
+            lines += ["Success by the true contact point (skin):", ""]
         lines += _success_table(members, lambda summary: summary.success)
-        lines += ["Success by the estimated contact point (the paper's verdict: the robot "
-                  "stopped):", ""]
-        lines += _success_table(members, paper_success)
+        if both:
+            lines += ["Success by the estimated contact point (the paper's verdict: the robot "
+                      "stopped):", ""]
+            lines += _success_table(members, paper_success)
     if errors:
         lines += ["## Errors", ""]
         lines += [f"- `{spec.key}` {spec.name}: {summary.error}" for spec, summary in errors]

@@ -53,7 +53,6 @@ TOP_PLATE_HEIGHT = 0.50
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 
 
-
 class _HalfSpaceDeformableNotice(logging.Filter):
     """Drops Drake's notice that the floor (a rigid HalfSpace) cannot take part in deformable
     contact: the world has no deformable bodies, so it says nothing about these simulations."""
