@@ -76,7 +76,7 @@ def test_the_station_exports_its_ports_by_name():
     system = build_system(SystemConfig(), [2.0, 2.0])
     assert system.output_port_names() == [
         "true_contact", "base_pose", "object_pose", "twist", "rps_mode", "contact_distance",
-        "taxels", "normal_force", "force_profile"]
+        "taxels", "normal_force", "force_profile", "contact_centre"]
     diagram = system.diagram
     context = diagram.CreateDefaultContext()
     assert list(diagram.GetOutputPort("base_pose").Eval(context)) == [0.0, 0.0, 0.0]

@@ -10,6 +10,7 @@ from drake_push.sensing.tactile import (
     binned_forces,
     classify_profile,
     filter_and_classify,
+    force_weighted_centre,
 )
 from drake_push.sim.world import ObjectPlacement, WorldConfig
 from sim_helpers import constant_push
@@ -55,6 +56,25 @@ def test_wide_region_is_a_line_at_the_mean_of_its_threshold_crossings():
     kind, l = classify_profile(density, 20.0)
     assert kind == ContactType.LINE
     assert l == pytest.approx(0.5 * (-0.2015 + 0.0615))
+
+
+def test_force_weighted_centre_of_the_touched_bins():
+    # The line of the test above: bins 20..71 at 100 N/m with 30..40 at 500 N/m. Its label is
+    # -0.07 m (the crossings' mean); the force-weighted centre leans to the heavy bins: bin i is
+    # centred at -0.2975 + 0.005 i (bins 20..71 average -0.07, bins 30..40 -0.1225), so the
+    # centre is (100 · 52 · -0.07 + 400 · 11 · -0.1225) / (100 · 52 + 400 · 11) = -0.09406 m.
+    density = profile((20, 71, 100.0), (30, 40, 500.0))
+    touched = density >= 20.0
+    assert force_weighted_centre(density, touched) == pytest.approx(
+        (100 * 52 * -0.07 + 400 * 11 * -0.1225) / 9600)
+    # only touched bins count, and nothing touched is NaN
+    assert force_weighted_centre(density, touched & (np.arange(120) >= 41)) == pytest.approx(
+        np.mean(-0.2975 + 0.005 * np.arange(41, 72)))
+    assert np.isnan(force_weighted_centre(density, np.zeros(120, bool)))
+    # for a point it is the label's l
+    point = profile((80, 83, 100.0), (84, 86, 300.0))
+    assert force_weighted_centre(point, point >= 20.0) == pytest.approx(
+        classify_profile(point, 20.0)[1])
 
 
 def test_boundary_moves_continuously_with_the_density():
@@ -232,7 +252,8 @@ def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
     """The non-uniform box rocks on the compliant bumper in this push: with the raw rule its
     line label jumps by > 5 cm in about 80 % of consecutive samples over the first 40 s, the
     default filter and threshold halve that (39 %) and hysteresis (release at a quarter of the
-    threshold) brings it to about 30 %."""
+    threshold) brings it to about 30 %. The skin's continuous truth, the force-weighted centre
+    (`contact_centre`), swings more than the label here."""
 
     raw = (("tactile.filter_time_constant", 0.0), ("tactile.density_threshold", 1e-9),
            ("tactile.relative_threshold", 0.0))
@@ -241,13 +262,26 @@ def test_filtered_skin_steadies_the_rocking_non_uniform_box_label():
                             ("hysteresis", (("tactile.release_fraction", 0.25),))):
         spec = TrialSpec("tactile", "nonuniform_box", "mu2", (3.0, 3.0), 0,
                          overrides + (("trial.max_time", 40.0),))
-        contact = run_spec(spec).series["contact"]
+        series = run_spec(spec).series
+        contact = series["contact"]
         l = contact[contact[:, 0] > 0, 1]
         assert len(l) > 300
         fractions[name] = np.mean(np.abs(np.diff(l)) > 0.05)
+        if name == "default":
+            # The continuous truth is there exactly where the label has contact and is the
+            # label's l at each point contact. It does not steady this rocking, it follows it:
+            # the centre of pressure swings between the face's ends, jumping by > 5 cm in about
+            # 59 % of the samples against the label's 39 % (models/README.md, "The training
+            # target").
+            centre = series["contact_centre"]
+            assert np.array_equal(np.isfinite(centre), contact[:, 0] > 0)
+            points = contact[:, 0] == ContactType.POINT
+            np.testing.assert_allclose(centre[points], contact[points, 1], atol=1e-12)
+            fractions["centre"] = np.mean(np.abs(np.diff(centre[contact[:, 0] > 0])) > 0.05)
     assert fractions["raw"] > 0.6
     assert fractions["default"] < 0.5 * fractions["raw"]
     assert fractions["hysteresis"] < 0.85 * fractions["default"]
+    assert fractions["centre"] > fractions["default"]
 
 
 def test_profile_threshold_must_be_positive():

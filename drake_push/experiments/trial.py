@@ -39,7 +39,7 @@ from drake_push.station.builder import PushingSystem, build_system
 from drake_push.station.config import SystemConfig
 
 SERIES_PORTS = {"base_pose": "base_pose", "object_pose": "object_pose",
-                "contact": "true_contact", "taxels": "taxels", "normal_force": "normal_force",
+                "contact": "true_contact", "contact_centre": "contact_centre", "taxels": "taxels", "normal_force": "normal_force",
                 "twist": "twist", "rps_mode": "rps_mode", "contact_distance": "contact_distance",
                 "lidar_descriptor": "lidar_descriptor", "rgbd_descriptor": "rgbd_descriptor",
                 "estimated_contact": "estimated_contact",
@@ -47,7 +47,8 @@ SERIES_PORTS = {"base_pose": "base_pose", "object_pose": "object_pose",
                 "contact_sigma": "contact_sigma"}
 """Series key -> exported port of the station, in the series' order; a port the station does
 not export (a sensor it does not carry, a CPM where the skin drives) gives no series."""
-SCALAR_SERIES = ("normal_force", "contact_distance", "rps_mode", "contact_sigma")
+SCALAR_SERIES = ("normal_force", "contact_distance", "rps_mode", "contact_sigma",
+                 "contact_centre")
 """Series recorded from one-element ports, kept as (N,) arrays."""
 
 Observer = Callable[[float, PushingSystem, object], None]

@@ -170,6 +170,25 @@ def classify_profile(density: np.ndarray, threshold,
     return ContactType.LINE, 0.5 * (low + high)
 
 
+def force_weighted_centre(profile: np.ndarray, touched: np.ndarray) -> float:
+    """The continuous truth beside the 5 cm rule's label: the force-weighted centre (m, in R,
+    right −y to left +y) of the touched bins of a filtered `profile` (N/m, equal bins spanning
+    the bumper), Σ y_b p_b / Σ p_b over the bins where `touched`; NaN where none is touched.
+
+    For a point contact it is the label's l; for a line it moves with the pressure instead of
+    jumping with the region's extreme boundaries, so it does not flicker when a box face rocks
+    on the compliant bumper (models/README.md, "The training target")."""
+    profile = np.asarray(profile, dtype=float)
+    touched = np.asarray(touched, dtype=bool)
+    weights = np.where(touched, profile, 0.0)
+    total = weights.sum()
+    if not touched.any() or not total > 0:
+        return math.nan
+    size = 2 * BUMPER_HALF_WIDTH / len(profile)
+    centres = -BUMPER_HALF_WIDTH + size * (np.arange(len(profile)) + 0.5)
+    return float(np.dot(weights, centres) / total)
+
+
 def filter_and_classify(config: TactileSkinConfig, profile: np.ndarray, touched: np.ndarray,
                         density: np.ndarray):
     """One skin sample: filters the new force `density` (N/m per bin) into the previous filtered
@@ -231,6 +250,7 @@ class TactileSkin(LeafSystem):
         output_ports:
         - contact
         - force_profile
+        - contact_centre
         - taxels
         - taxels_active
         - normal_force
@@ -246,6 +266,8 @@ class TactileSkin(LeafSystem):
         from the filtered, thresholded force profile (see the module docstring).
       force_profile: the filtered line force density along the bumper, right (−y) to left (+y),
         one value per `profile_resolution` bin (N/m).
+      contact_centre: [l_c], the force-weighted centre of the touched region
+        (`force_weighted_centre`, m in the base frame; NaN without contact).
       taxels: instantaneous normal force on each taxel, right (−y) to left (+y) (N).
       taxels_active: 1.0 where a taxel's force reaches `taxel_threshold`, else 0.0.
       normal_force: instantaneous total bumper–object normal force (N).
@@ -267,6 +289,7 @@ class TactileSkin(LeafSystem):
         self._active_state = self.DeclareDiscreteState(n)
         self._force_state = self.DeclareDiscreteState(1)
         self._profile_state = self.DeclareDiscreteState(config.num_profile_bins)
+        self._centre_state = self.DeclareDiscreteState([math.nan])
         self._touched_state = self.DeclareDiscreteState(config.num_profile_bins)
         self._contact_output_port = self.DeclareStateOutputPort("contact", self._contact_state)
         self._taxels_output_port = self.DeclareStateOutputPort("taxels", self._taxel_state)
@@ -276,6 +299,8 @@ class TactileSkin(LeafSystem):
             "normal_force", self._force_state)
         self._force_profile_output_port = self.DeclareStateOutputPort(
             "force_profile", self._profile_state)
+        self._contact_centre_output_port = self.DeclareStateOutputPort(
+            "contact_centre", self._centre_state)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, offset, self._sample)
 
     def get_contact_results_input_port(self):
@@ -299,6 +324,9 @@ class TactileSkin(LeafSystem):
     def get_force_profile_output_port(self):
         return self._force_profile_output_port
 
+    def get_contact_centre_output_port(self):
+        return self._contact_centre_output_port
+
     def _sample(self, context, discrete_state):
         patch = bumper_patch(self.get_contact_results_input_port().Eval(context), self._bumper_ids,
                              self._object_ids, self._base_pose_input_port.Eval(context))
@@ -311,6 +339,9 @@ class TactileSkin(LeafSystem):
             bin_forces / config.profile_resolution)
         discrete_state.set_value(self._profile_state, profile)
         discrete_state.set_value(self._touched_state, touched.astype(float))
+        discrete_state.set_value(self._centre_state,
+                                 [force_weighted_centre(profile, touched)
+                                  if kind != ContactType.NONE else math.nan])
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)
         discrete_state.set_value(self._active_state,

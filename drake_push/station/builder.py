@@ -20,6 +20,7 @@ by name (`system.diagram.GetOutputPort("base_pose")`).
     - taxels
     - normal_force
     - force_profile
+    - contact_centre
     - lidar_descriptor (with the LiDAR)
     - lidar_cloud (with the LiDAR)
     - rgbd_descriptor (with the RGB-D camera)
@@ -43,6 +44,8 @@ each changes only at its system's updates, whose instants are in `drake_push.sta
     taxels: (12,) normal force on each taxel, right (−y) to left (+y) (N).
     normal_force: [f], the total bumper–object normal force (N).
     force_profile: the skin's filtered line force density along the bumper, right to left (N/m).
+    contact_centre: [l_c], the continuous truth: the force-weighted centre of the skin's touched
+        region (m in R; NaN without contact; `drake_push.sensing.tactile.force_weighted_centre`).
     lidar_descriptor / rgbd_descriptor: (S,) proximity-vector norms of the sensor's descriptor
         (m), whenever that sensor is carried (recorded or driving).
     lidar_cloud: PointCloud of the LiDAR frame, xyz in R (m).
@@ -217,6 +220,7 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     builder.ExportOutput(skin.get_taxels_output_port(), "taxels")
     builder.ExportOutput(skin.get_normal_force_output_port(), "normal_force")
     builder.ExportOutput(skin.get_force_profile_output_port(), "force_profile")
+    builder.ExportOutput(skin.get_contact_centre_output_port(), "contact_centre")
     if sensors is not None:
         _export_sensors(builder, sensors)
 
