@@ -602,3 +602,23 @@ def test_the_sensors_see_the_lowest_narrowest_box(tmp_path):
         descriptor = series[key][touching]
         assert descriptor[:, 4:8].mean() < 0.02, key  # the box, at the bumper
         assert descriptor[:, [0, 1, 10, 11]].min() > 0.3, key  # nothing beside it
+
+
+def test_the_sensors_see_a_prism(family):
+    """Drake's renderers refuse a mesh without normals ("OBJ has no normals"), which made every
+    prism trial with a LiDAR or a camera an error. Each prism's mesh carries one outward normal
+    per face, and the LiDAR and the RGB-D camera both see the prism placed 1 cm ahead of the
+    bumper: the descriptor's nearest column is within 2 cm, and the two sensors agree column by
+    column within 3 cm (measured: 2.2 cm at the outermost column, under 3 mm at the nearest)."""
+    from drake_push.experiments.executors import run_spec
+    from drake_push.experiments.spec import TrialSpec
+
+    out, _, files = family
+    path, spec = next((p, s) for p, s in files if s.shape_class == "hexagonal_prism")
+    meshes = sorted(path.parent.glob(path.stem + "*.obj"))
+    assert meshes and all("\nvn " in m.read_text() for m in meshes)
+    series = run_spec(TrialSpec("tactile_record", str(path), "mu1", (2.0, 0.0), 0,
+                                (("trial.max_time", 0.5),))).series
+    lidar, rgbd = series["lidar_descriptor"][-1], series["rgbd_descriptor"][-1]
+    assert lidar.min() < 0.02 and rgbd.min() < 0.02
+    np.testing.assert_allclose(lidar, rgbd, atol=0.03)

@@ -39,16 +39,24 @@ START_CONTACT_DISTANCE = 1e-3
 
 def obj_text(polygon, height: float) -> str:
     """A closed, outward-wound Wavefront mesh of the right prism over the CCW `polygon`,
-    z ∈ [-height/2, height/2]."""
+    z ∈ [-height/2, height/2], with one outward normal per face (`vn`, flat shading: Drake's
+    renderers refuse an OBJ without normals, so the LiDAR and the camera could not see it)."""
     p = np.asarray(polygon, dtype=float)
     k = len(p)
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for z in (-0.5 * height, 0.5 * height) for x, y in p]
+    vertices = np.array([(x, y, z) for z in (-0.5 * height, 0.5 * height) for x, y in p])
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
     faces = [(1, i + 2, i + 1) for i in range(1, k - 1)]  # bottom, normal -z
     faces += [(k + 1, k + i + 1, k + i + 2) for i in range(1, k - 1)]  # top, normal +z
     for i in range(k):
         j = (i + 1) % k
         faces += [(i + 1, j + 1, k + j + 1), (i + 1, k + j + 1, k + i + 1)]
-    return "\n".join(lines + [f"f {a} {b} {c}" for a, b, c in faces]) + "\n"
+    normals = []
+    for a, b, c in faces:
+        n = np.cross(vertices[b - 1] - vertices[a - 1], vertices[c - 1] - vertices[a - 1])
+        normals.append(n / np.linalg.norm(n))
+    lines += [f"vn {x:.9g} {y:.9g} {z:.9g}" for x, y, z in normals]
+    lines += [f"f {a}//{n} {b}//{n} {c}//{n}" for n, (a, b, c) in enumerate(faces, start=1)]
+    return "\n".join(lines) + "\n"
 
 
 def _pose(xyz) -> str:
