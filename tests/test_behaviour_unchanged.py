@@ -4,7 +4,12 @@ change behaviour: six `drake-push run --json` summaries recorded before anything
 (1.0, 0.3), 45 s) must come out identical, to the bit, but for the wall-clock figures.
 
 The six cover every end reason a short push can have: the skin reaching the target (success),
-a CPM stopping on its estimate (stopped) and the time limit (timeout)."""
+a CPM stopping on its estimate (stopped) and the time limit (timeout).
+
+Every field the recording holds is compared; fields added to `TrialSummary` since (e.g.
+`l_rmse_centre`, the l̂ error against the skin's force-weighted contact centre) are new figures,
+not changed behaviour, so they are allowed, but they must be present, and the recorded ones must
+still be there with the same values."""
 
 import contextlib
 import io
@@ -20,10 +25,21 @@ RECORDED = json.loads((Path(__file__).parent / "data" / "behaviour_summaries.jso
 WALL_CLOCK = ("wall_time", "real_time_factor")
 
 
-def _normalised(summary: dict) -> dict:
-    """The summary without wall-clock figures, NaN written as None (JSON null)."""
+NEW_FIELDS = ("l_rmse_centre",)
+"""Summary fields added after the recording: present in every summary, not in the recording."""
+
+
+def _normalised(summary: dict, keys) -> dict:
+    """The summary's `keys` without wall-clock figures, NaN written as None (JSON null); a key
+    it lacks reads as the string "<missing>" (so a dropped field fails the comparison)."""
     return {key: (None if isinstance(value, float) and math.isnan(value) else value)
-            for key, value in summary.items() if key not in WALL_CLOCK}
+            for key, value in ((k, summary.get(k, "<missing>")) for k in keys)
+            if key not in WALL_CLOCK}
+
+
+def test_the_recording_holds_no_new_field():
+    """The new fields are checked for presence only: the recording predates them."""
+    assert all(not set(NEW_FIELDS) & set(s) for s in RECORDED.values())
 
 
 def test_the_recording_covers_every_short_push_ending():
@@ -39,4 +55,9 @@ def test_run_json_summary_is_unchanged(name):
                      "--target", "1.0", "0.3", "--max-time", "45", "--json"])
     assert code == 0
     summary = json.loads(out.getvalue().strip().splitlines()[-1])
-    assert _normalised(summary) == RECORDED[name]
+    assert _normalised(summary, RECORDED[name]) == RECORDED[name]
+    assert set(summary) - set(RECORDED[name]) - set(WALL_CLOCK) == set(NEW_FIELDS)
+    if system == "tactile":
+        assert summary["l_rmse_centre"] is None  # no estimate where the skin drives
+    else:  # a CPM drove: its l̂ is compared with the centre of the touched region (m)
+        assert 0.0 <= summary["l_rmse_centre"] < 0.5

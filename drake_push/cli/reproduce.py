@@ -1,7 +1,7 @@
 """`drake-push evaluate`, `report` and `reproduce`: the paper's evaluation as commands.
 
     drake-push evaluate --system lidar --campaign paper-nt [--model DIR] --out DIR
-    drake-push report DIR [DIR ...] --out REPORT_DIR
+    drake-push report DIR [DIR ...] --out REPORT_DIR [--group-by campaign|sensor|model]
     drake-push reproduce --out DIR [--quick]
 
 `evaluate` is `drake_push.experiments.evaluate.evaluate`, `report`
@@ -16,6 +16,7 @@ from drake_push.experiments.evaluate import EVALUATION_FILE, evaluate
 from drake_push.experiments.executors import EXECUTORS, make_executor
 from drake_push.experiments.paper import PRESETS
 from drake_push.experiments.reproduce import reproduce
+from drake_push.report.loading import GROUP_BY
 from drake_push.report.markdown import write_report
 
 
@@ -37,9 +38,15 @@ def register(subparsers) -> None:
 
     report_parser = subparsers.add_parser(
         "report", help="tables and figures of evaluation folders, beside the paper's numbers",
-        description="Write REPORT_DIR/report.md and PNG figures from evaluation folders.")
+        description="Write REPORT_DIR/report.md and PNG figures from evaluation folders "
+                    "(any campaigns, systems and models; two folders of one condition are told "
+                    "apart by their CPM models).")
     report_parser.add_argument("folders", nargs="+", type=Path, metavar="DIR")
     report_parser.add_argument("--out", type=Path, required=True, metavar="REPORT_DIR")
+    report_parser.add_argument("--group-by", choices=GROUP_BY, default="none",
+                               help="one success, closeness and metrics table per campaign, "
+                                    "sensor or CPM model, each with its own rows and columns "
+                                    "(default: none, one table of all conditions)")
     report_parser.set_defaults(func=cmd_report)
 
     reproduce_parser = subparsers.add_parser(
@@ -66,7 +73,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    path = write_report(args.folders, args.out)
+    path = write_report(args.folders, args.out, args.group_by)
     print(f"wrote {path}")
     return 0
 

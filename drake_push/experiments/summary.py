@@ -60,6 +60,11 @@ class TrialSummary:
     min_estimated_distance: float = float("nan")
     """Smallest distance (m) of the contact point the controller uses to the target (equals
     min_distance where the skin drives)."""
+    l_rmse_centre: float = float("nan")
+    """RMSE (m) of the estimated l against the continuous truth, the force-weighted centre of
+    the skin's touched region (series "contact_centre"), over the samples where both the skin
+    and the estimate see contact and the centre is defined (CPM systems; NaN for the skin and in
+    records written before this field existed)."""
 
     def to_json(self) -> str:
         """One strict JSON object: NaN and inf figures are null."""
@@ -153,8 +158,10 @@ class TrialResult:
     """The summary plus the time series sampled every `record_period` seconds.
 
     series keys: time (N,) s; base_pose (N, 3) world [x, y, θ]; object_pose (N, 3) world
-    [x, y, yaw]; contact (N, 2) true [type, l] from the tactile skin; taxels (N, T) taxel normal
-    forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after the limits;
+    [x, y, yaw]; contact (N, 2) true [type, l] from the tactile skin; contact_centre (N,) the
+    force-weighted centre of the skin's touched region (m, NaN without contact); taxels (N, T)
+    taxel normal forces (N); normal_force (N,) N; twist (N, 3) commanded base-frame twist after
+    the limits;
     rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN without
     contact) as evaluated at the latest controller update — the very data the controller saw.
     With a CPM driving: estimated_contact (N, 2) its [type, l] and contact_probabilities (N, 3).
@@ -165,6 +172,23 @@ class TrialResult:
 
     summary: TrialSummary
     series: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def centre_rmse(contact, centre, estimate) -> float:
+    """RMSE (m) of the estimated l (`estimate`: (N, 2) [type, l]) against the force-weighted
+    contact centre `centre` ((N,) m in the base frame, NaN without contact), over the samples
+    where the true [type, l] `contact` and the estimate both see contact and the centre is
+    finite: `estimate_metrics`' l_rmse with the centre in place of the label's l. NaN if no
+    sample qualifies."""
+    contact = np.asarray(contact, dtype=float).reshape(-1, 2)
+    centre = np.asarray(centre, dtype=float).ravel()
+    if len(centre) != len(contact):
+        raise ValueError(f"contact_centre has {len(centre)} samples, the contact series "
+                         f"{len(contact)}; expected one centre per sample")
+    defined = np.isfinite(centre)
+    truth = np.column_stack([np.where(defined, contact[:, 0], 0.0),
+                             np.where(defined, centre, 0.0)])
+    return estimate_metrics(truth, estimate)["l_rmse"]
 
 
 def estimated_contact_distance(series, target, params) -> np.ndarray:
@@ -192,6 +216,9 @@ def summarize(series, config, target, system_name, end_reason, error,
     success_estimated, min_estimated = success, min_distance
     if "estimated_contact" in series:
         estimate = estimate_metrics(series["contact"], series["estimated_contact"])
+        if "contact_centre" in series:
+            estimate["l_rmse_centre"] = centre_rmse(series["contact"], series["contact_centre"],
+                                                    series["estimated_contact"])
         success = bool(np.nanmin(distance, initial=np.inf) < config.trial.success_distance)
         success_estimated = end_reason == "stopped"
         estimated = estimated_contact_distance(series, target, config.rps)

@@ -8,13 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_push.control.rps import contact_points_world
-from drake_push.experiments.paper import (
-    FRICTION_LABELS,
-    OBJECT_TITLES,
-    PAPER_FRICTIONS,
-    PAPER_OBJECTS,
-)
+from drake_push.experiments.paper import OBJECT_TITLES, PAPER_FRICTIONS, PAPER_OBJECTS
 from drake_push.io import atomic_path
+from drake_push.report.cells import friction_label
 from drake_push.report.failures import plural
 from drake_push.report.loading import Evaluation
 from drake_push.report.statistics import condition_metrics, significance
@@ -112,7 +108,7 @@ def plot_min_distance(evaluation: Evaluation, path, vmax_cm: float = 25.0) -> Pa
             ax.set_ylim(-lim, lim)
             ax.set_aspect("equal")
             ax.grid(alpha=0.3, zorder=0)
-            title = f"{OBJECT_TITLES.get(obj, obj)}, {FRICTION_LABELS.get(friction, friction)}"
+            title = f"{OBJECT_TITLES.get(obj, obj)}, {friction_label(friction)}"
             ax.set_title(title + (f": {successes}/{count} within {threshold:g} cm" if count
                                   else ": no trials"), fontsize=10)
             if row == len(frictions) - 1:
@@ -175,7 +171,7 @@ def plot_paths(evaluation: Evaluation, path, contact_x: float = 0.30) -> Path:
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=colour[f], lw=1.5,
-                      label=FRICTION_LABELS.get(f, f)) for f in frictions
+                      label=friction_label(f)) for f in frictions
                if any(t.friction == f for t in evaluation.trials)]
     handles += [Line2D([], [], color="0.3", ls="--", label="failed (paper's way)"),
                 Line2D([], [], color="0.3", marker="o", ls="", ms=4,

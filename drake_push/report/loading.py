@@ -1,23 +1,39 @@
 """Evaluation folders read for the report: one folder is one *condition* ("contact sensor",
 "LiDAR TT", "LiDAR NT", "RGB-D NT", ...), named by the folder's evaluation.json ("condition")
 or from its trials' systems and targets (`drake_push.experiments.paper.condition_of_specs`).
-No-contact recordings (overrides `world.placement.*`) are skipped. Every trial file is read
-once, and only the series the report uses (SERIES_KEYS).
+Two folders of one condition run with different CPM models (evaluation.json "model") are told
+apart by the model's folder name, e.g. "LiDAR TT (lidar_family)"; the paper's figures are still
+those of "LiDAR TT" (`Evaluation.paper_condition`). No-contact recordings (overrides
+`world.placement.*`) are skipped. Every trial file is read once, and only the series the report
+uses (SERIES_KEYS).
+
+Each evaluation also has a campaign, a sensor and a model (`group_of`), by which the report can
+table its conditions in groups (`drake-push report --group-by`, GROUP_BY).
 """
 
+import hashlib
+import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from drake_push.experiments.evaluate import EVALUATION_FILE, read_evaluation_info
-from drake_push.experiments.paper import condition_of_specs, condition_sort_key, is_no_contact
+from drake_push.experiments.paper import (
+    PAPER_OBJECTS,
+    campaign_target_set,
+    condition_name,
+    condition_of_specs,
+    condition_sort_key,
+    is_no_contact,
+    target_set_of,
+)
 from drake_push.experiments.spec import TrialSpec
 from drake_push.experiments.store import TrialStore, read_trial
 from drake_push.experiments.summary import TrialSummary, paper_success, true_success
-from drake_push.report.tables import trial_cell
+from drake_push.report.cells import shape_class, trial_cell
 
 SERIES_KEYS = ("time", "base_pose", "object_pose", "contact", "contact_distance",
-               "estimated_contact")
+               "estimated_contact", "contact_centre")
 """The series the report reads (the rest of a trial file, e.g. taxels or clouds, is not
 loaded)."""
 
@@ -77,10 +93,82 @@ class Evaluation:
     info: dict = field(default_factory=dict)
     skipped: int = 0
     """No-contact recordings skipped."""
+    paper_condition: str = ""
+    """The condition the folder names (evaluation.json or derived), by which the paper's
+    published figures are looked up; `condition` adds the model where two folders share it.
+    Empty: the same as `condition`."""
+
+    def __post_init__(self):
+        self.paper_condition = self.paper_condition or self.condition
 
     @property
     def slug(self) -> str:
         return slugify(self.condition)
+
+    @property
+    def campaign(self) -> str:
+        """evaluation.json's campaign, else derived from the trials: "paper-tt" / "paper-nt"
+        (the paper's objects on its TT / NT targets), "family-<split>" (family objects of
+        OUT/objects/<split>/), else "custom"."""
+        campaign = str(self.info.get("campaign") or "")
+        if campaign:  # a preset, or a campaign YAML by its stem
+            return Path(campaign).stem if campaign.endswith((".yaml", ".yml")) else campaign
+        objects = [t.spec.object for t in self.trials]
+        if all(shape_class(o) for o in objects):
+            splits = {Path(o).parent.name for o in objects}
+            return f"family-{splits.pop()}" if len(splits) == 1 else "family"
+        target_set = target_set_of(t.target for t in self.trials)
+        if target_set and all(Path(o).stem in PAPER_OBJECTS for o in objects):
+            return f"paper-{target_set.lower()}"
+        return "custom"
+
+    @property
+    def sensor(self) -> str:
+        """The sensor(s) of the trials' systems ("LiDAR", "contact sensor", ...)."""
+        return condition_name([t.spec.system for t in self.trials])
+
+    @property
+    def model(self) -> str:
+        """The CPM model's folder name (evaluation.json "model"), "" without one (the skin, the
+        geometric estimator, or a folder without evaluation.json)."""
+        model = self.info.get("model") or {}
+        return Path(str(model.get("model_dir", ""))).name if isinstance(model, dict) else ""
+
+    @property
+    def model_digest(self) -> str:
+        """8 hex digits of the model files' sha256 (evaluation.json), "" without them."""
+        model = self.info.get("model") or {}
+        digests = model.get("sha256") if isinstance(model, dict) else None
+        if not digests:
+            return ""
+        return hashlib.sha256(json.dumps(digests, sort_keys=True).encode()).hexdigest()[:8]
+
+
+GROUP_BY = ("none", "campaign", "sensor", "model")
+"""What the report's tables can be grouped by: one table per campaign (e.g. paper-tt,
+family-novel), per sensor or per CPM model, each with the rows and columns of its own
+conditions; "none": one table of every condition."""
+
+
+def group_of(evaluation: Evaluation, by: str) -> str:
+    """The group of `evaluation` when grouping `by` (GROUP_BY): its campaign, sensor or model
+    ("no CPM model" without one); "" for "none". ValueError for another `by`."""
+    if by not in GROUP_BY:
+        raise ValueError(f"group_by must be one of {list(GROUP_BY)}, got {by!r}")
+    if by == "none":
+        return ""
+    if by == "model":
+        return evaluation.model or "no CPM model"
+    return getattr(evaluation, by)
+
+
+def grouped(evaluations, by: str = "none") -> list[tuple[str, list]]:
+    """[(group, its evaluations)] in the order the groups first appear among `evaluations`
+    (one ("", all) for "none")."""
+    groups = {}
+    for evaluation in evaluations:
+        groups.setdefault(group_of(evaluation, by), []).append(evaluation)
+    return list(groups.items())
 
 
 def slugify(text: str) -> str:
@@ -100,7 +188,9 @@ def _read_trial(path: Path):
 def load_evaluation(folder) -> Evaluation:
     """The finished trials of the evaluation folder (those TrialStore.records() lists, without
     the no-contact recordings, with the series SERIES_KEYS), sorted by object, friction,
-    target, seed. ValueError naming the folder if it does not exist or has no finished trials."""
+    target, seed. Without evaluation.json a family campaign's condition names its split (e.g.
+    "LiDAR family test"). ValueError naming the folder if it does not exist or has no finished
+    trials."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"evaluation folder {str(folder)!r} does not exist")
@@ -120,23 +210,50 @@ def load_evaluation(folder) -> Evaluation:
                          + (f" (only {skipped} no-contact recordings)" if skipped else ""))
     trials.sort(key=lambda t: (t.object, t.friction, t.target, t.spec.seed, t.spec.key))
     condition = str(info.get("condition") or condition_of_specs(t.spec for t in trials))
-    return Evaluation(condition=condition, folder=folder, trials=trials, info=info,
-                      skipped=skipped)
+    evaluation = Evaluation(condition=condition, folder=folder, trials=trials, info=info,
+                            skipped=skipped)
+    if not info.get("condition") and evaluation.campaign.startswith("family-"):
+        # e.g. "contact sensor family val", not the paper's "contact sensor" (TT) baseline
+        evaluation.condition = evaluation.paper_condition = condition_name(
+            [t.spec.system for t in trials], campaign_target_set(evaluation.campaign))
+    return evaluation
+
+
+def _tell_apart(evaluations) -> None:
+    """Renames evaluations of one condition after their models ("LiDAR TT (lidar_family)"),
+    with the models' digests where their folder names agree. ValueError naming the folders if
+    the models do not tell them apart (the same model, or none)."""
+    def distinct(names):
+        return all(names) and len(set(names)) == len(names)
+
+    names = [e.model for e in evaluations]
+    if not distinct(names):
+        names = [f"{e.model} {e.model_digest}".strip() if e.model_digest else ""
+                 for e in evaluations]
+    if not distinct(names):
+        first, second = evaluations[:2]
+        raise ValueError(f"evaluation folders {str(first.folder)!r} and {str(second.folder)!r} "
+                         f"are both the condition {first.condition!r}; give one folder per "
+                         f"condition (or set \"condition\" in their {EVALUATION_FILE})")
+    for evaluation, name in zip(evaluations, names):
+        evaluation.condition = f"{evaluation.paper_condition} ({name})"
 
 
 def load_evaluations(folders) -> list[Evaluation]:
-    """`load_evaluation` of each folder, in condition order (`condition_sort_key`). ValueError
-    if no folder is given or two folders are the same condition (naming both)."""
+    """`load_evaluation` of each folder, in condition order (`condition_sort_key` of the
+    paper's condition, then the name). Folders of one condition are told apart by their CPM
+    models (`Evaluation.model`); ValueError if no folder is given or two folders of one
+    condition have the same model or none (naming both)."""
     folders = list(folders)
     if not folders:
         raise ValueError("the report needs at least one evaluation folder")
     by_condition = {}
     for folder in folders:
         evaluation = load_evaluation(folder)
-        other = by_condition.get(evaluation.condition)
-        if other is not None:
-            raise ValueError(f"evaluation folders {str(other.folder)!r} and {str(folder)!r} are "
-                             f"both the condition {evaluation.condition!r}; give one folder per "
-                             f"condition (or set \"condition\" in their {EVALUATION_FILE})")
-        by_condition[evaluation.condition] = evaluation
-    return sorted(by_condition.values(), key=lambda e: condition_sort_key(e.condition))
+        by_condition.setdefault(evaluation.condition, []).append(evaluation)
+    for same in by_condition.values():
+        if len(same) > 1:
+            _tell_apart(same)
+    evaluations = [e for same in by_condition.values() for e in same]
+    return sorted(evaluations, key=lambda e: (condition_sort_key(e.paper_condition),
+                                              e.condition))

@@ -5,9 +5,13 @@ Success is judged two ways (`drake_push.experiments.summary`): the paper's (`pap
 the contact point the controller used — the estimate where a CPM drives — came within 5 cm of
 the target) and the true one (`true_success`). Error trials count as failures either way.
 
-The report holds: the success tables (ours (paper) per object × friction, `tables`), the
+The report holds: an overview, a line per condition (`breakdown`), the success tables (ours
+(paper) per object × friction, `tables`; a family object counts in its shape class's row,
+`cells`), the same figures per object and friction of each condition (`breakdown`), the
 failures with a short reason each (`failures`), the per-condition metrics and the Wilcoxon
-signed-rank tests (`statistics`), and the figures (`figures`).
+signed-rank tests (`statistics`), and the figures (`figures`). With `group_by` (GROUP_BY: the
+campaign, sensor or model) the success, closeness and metrics tables come one per group, each
+with the rows and columns of its own conditions, e.g. two models side by side per campaign.
 """
 
 from pathlib import Path
@@ -16,9 +20,10 @@ import numpy as np
 
 from drake_push.experiments.paper import PAPER_COLUMNS
 from drake_push.io import write_text_atomic
+from drake_push.report.breakdown import TRUE_NEAR_M, cells_markdown, overview_markdown
 from drake_push.report.failures import failures_markdown, plural
 from drake_push.report.figures import plot_metrics, plot_min_distance, plot_paths
-from drake_push.report.loading import load_evaluations
+from drake_push.report.loading import GROUP_BY, grouped, load_evaluations
 from drake_push.report.statistics import (
     MIN_PAIRS,
     metrics_markdown,
@@ -61,6 +66,8 @@ def header_markdown(evaluations) -> str:
         for key in ("system", "campaign"):
             if key in e.info:
                 parts.append(f"{key} {e.info[key]}")
+        if e.model:
+            parts.append(f"model {e.model}")
         if "system" not in e.info:
             systems = sorted({Path(t.spec.system).stem for t in e.trials})
             parts.append("system " + ", ".join(systems))
@@ -107,33 +114,63 @@ def closeness_markdown(evaluations) -> str:
     return markdown_table(header, closeness_rows(evaluations))
 
 
-def report_markdown(evaluations, tests, figures: dict) -> str:
+def _grouped_tables(evaluations, group_by: str, table) -> list[str]:
+    """`table(evaluations of a group)` per group under "### <group>" (one table, no heading,
+    for "none")."""
+    sections = []
+    for name, group in grouped(evaluations, group_by):
+        if group_by != "none":
+            sections += [f"### {group_by} {name}", ""]
+        sections += [table(group), ""]
+    return sections
+
+
+def report_markdown(evaluations, tests, figures: dict, group_by: str = "none") -> str:
     """The text of report.md; `figures` maps "metrics" and (condition, "min_distance" |
-    "paths") to the figure files (linked relative to report.md)."""
+    "paths") to the figure files (linked relative to report.md); `group_by` (GROUP_BY) splits
+    the success, closeness and metrics tables into one per group."""
     def link(key, alt):
         path = figures.get(key)
         return f"![{alt}]({Path(path).name})" if path else ""
 
+    def success(judge):
+        return lambda group: success_table_markdown(group, judge)
+
+    near = f"{100 * TRUE_NEAR_M:g} cm"
     sections = [header_markdown(evaluations), "",
+                "## Overview", "",
+                ("A line per condition: the paper's verdict (the contact point the controller "
+                 "used came within 5 cm of the target), the true one (the skin's contact point "
+                 f"did), the true contact point within {near}, the in-loop l̂ RMSE against the "
+                 "skin's 5 cm rule label and against the force-weighted centre of the touched "
+                 "region (the continuous truth), over the samples where both see contact, and "
+                 "the contact-type accuracy, means over the trials driven by a CPM."), "",
+                overview_markdown(evaluations, group_by), "",
                 "## Success rates", "",
-                ("Successes per object and friction set, ours (paper). Judged the paper's way: "
+                ("Successes per object and friction set, ours (paper); a family object counts "
+                 "in its shape class (\"l_shape (family)\"), on its own sampled friction pair "
+                 "(\"sampled μ\"). Judged the paper's way: "
                  "the contact point the controller used (the estimate where a CPM drives) came "
                  "within 5 cm of the target (`success_estimated`, `success` in older records). "
                  "Error trials count as failures (listed under Failures)."), "",
-                success_table_markdown(evaluations, "paper"), "",
+                *_grouped_tables(evaluations, group_by, success("paper")),
                 ("Judged by the true contact point (`success`: the skin's contact point came "
                  "within 5 cm of the target), paper values as above:"), "",
-                success_table_markdown(evaluations, "true"), "",
+                *_grouped_tables(evaluations, group_by, success("true")),
                 ("How close the true contact point came to the target. A CPM-driven robot "
                  "stops the moment its *estimated* contact point is within 5 cm, so its true "
                  "contact point ends near 5 cm, on either side, by the estimate's error: the "
                  "true-contact verdict at exactly 5 cm is close to a coin toss for it, and the "
                  "looser levels show how far off it stopped."), "",
-                closeness_markdown(evaluations), ""]
+                *_grouped_tables(evaluations, group_by, closeness_markdown)]
     if any(cell not in PAPER_COLUMNS for cell in table_cells(evaluations)):
         sections += [("Cells outside the paper's objects × friction sets have no paper value; "
                       "a total carries the paper's rate only where all its trials are in the "
                       "paper's cells."), ""]
+    sections += ["## By object and friction", "",
+                 ("The overview's figures per object (a family object's shape class) and "
+                  "friction set of each condition."), "",
+                 cells_markdown(evaluations)]
     sections += ["## Failures", "",
                  ("Trials that failed the paper's way or by the true contact point; min true d "
                   "is the true contact point's closest distance to the target, min est. d the "
@@ -142,14 +179,17 @@ def report_markdown(evaluations, tests, figures: dict) -> str:
                  "## Metrics", "",
                  ("Mean ± standard error over the trials (error trials left out). mean |l| over "
                   "the samples with contact (true: skin contact; estimated: the CPM's estimated "
-                  "type > 0); ΔΘ_norm up to the time of the closest true approach; l̂ RMSE, "
-                  "presence and type accuracy per trial (samples of the trial), then averaged; "
-                  "published values in parentheses."), "",
-                 metrics_markdown(evaluations), "",
+                  "type > 0); ΔΘ_norm up to the time of the closest true approach; l̂ RMSE "
+                  "against the skin's label and against the force-weighted contact centre "
+                  "(samples where both see contact), presence and type accuracy per trial "
+                  "(samples of the trial), then averaged; published values in parentheses."),
+                 "",
+                 *_grouped_tables(evaluations, group_by, metrics_markdown),
                  link("metrics", "mean |l| and swept angle per condition"), "",
                  "## Wilcoxon signed-rank tests", "",
-                 ("Between conditions, trials paired by (object, friction, target); within a "
-                  "CPM condition, true vs estimated mean |l| of each trial. scipy.stats.wilcoxon "
+                 ("Between the paper's paired conditions and between models of one condition, "
+                  "trials paired by (object file, friction, target); within a CPM condition, "
+                  "true vs estimated mean |l| of each trial. scipy.stats.wilcoxon "
                   f"(two-sided); tests with fewer than {MIN_PAIRS} pairs are skipped."), "",
                  wilcoxon_markdown(tests), "",
                  "## Min distance to the target per target", ""]
@@ -163,12 +203,15 @@ def report_markdown(evaluations, tests, figures: dict) -> str:
     return "\n".join(sections).rstrip() + "\n"
 
 
-def write_report(eval_dirs, out_dir) -> Path:
-    """Reads the evaluation folders `eval_dirs` (one condition each) and writes
-    `out_dir/report.md` with the figures min_distance_<slug>.png and paths_<slug>.png per
-    condition and metrics.png beside it (every file atomically). Returns the report's path.
-    ValueError if a folder does not exist, has no finished trials, or two folders are the same
-    condition."""
+def write_report(eval_dirs, out_dir, group_by: str = "none") -> Path:
+    """Reads the evaluation folders `eval_dirs` (one condition each, `load_evaluations`) and
+    writes `out_dir/report.md` (`report_markdown`, tables grouped by `group_by`) with the
+    figures min_distance_<slug>.png and paths_<slug>.png per condition and metrics.png beside it
+    (every file atomically). Returns the report's path. ValueError if `group_by` is not one of
+    GROUP_BY, a folder does not exist, has no finished trials, or two folders are the same
+    condition with the same model."""
+    if group_by not in GROUP_BY:
+        raise ValueError(f"group_by must be one of {list(GROUP_BY)}, got {group_by!r}")
     evaluations = load_evaluations(eval_dirs)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -183,4 +226,5 @@ def write_report(eval_dirs, out_dir) -> Path:
             e, out_dir / f"min_distance_{slug}.png")
         figures[(e.condition, "paths")] = plot_paths(e, out_dir / f"paths_{slug}.png")
     figures["metrics"] = plot_metrics(evaluations, tests, out_dir / "metrics.png")
-    return write_text_atomic(out_dir / "report.md", report_markdown(evaluations, tests, figures))
+    return write_text_atomic(out_dir / "report.md",
+                             report_markdown(evaluations, tests, figures, group_by))

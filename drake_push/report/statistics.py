@@ -2,13 +2,16 @@
 between paired conditions and within each CPM condition (docs/paper.md §5.6, Fig. 4)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from drake_push.experiments.metrics import mean_abs_l
 from drake_push.experiments.paper import PUBLISHED
+from drake_push.experiments.summary import centre_rmse
 from drake_push.report.loading import Evaluation, EvalTrial
 from drake_push.report.tables import markdown_table
+from drake_push.sim.world import friction_name
 
 WILCOXON_PAIRS = (("contact sensor", "LiDAR TT"), ("LiDAR NT", "RGB-D NT"))
 """Conditions compared by Wilcoxon signed-rank tests, trials paired by (object, friction,
@@ -45,33 +48,54 @@ METRICS = {
     "swept_angle_norm": "ΔΘ_norm (rad/s)",
 }
 """Per-trial metrics compared across trials (keys of `trial_metrics`)."""
+ESTIMATE_METRICS = ("l_rmse", "l_rmse_centre", "presence_accuracy", "type_accuracy")
+"""Per-trial figures of a CPM's estimate (keys of `trial_metrics`, NaN where the skin drives)."""
 
 
 def trial_metrics(trial: EvalTrial) -> dict:
     """Per-trial values: mean_abs_l (true l, the summary's), mean_abs_l_estimated (l̂ from the
     series, NaN where the skin drives), mean_abs_l_controller (l̂ where a CPM drives, else l),
-    swept_angle_norm, l_rmse, presence_accuracy, type_accuracy (the summary's). NaN for error
-    trials."""
+    swept_angle_norm, l_rmse (against the skin's 5 cm rule label), l_rmse_centre (against the
+    force-weighted contact centre: `trial_centre_rmse`), presence_accuracy, type_accuracy (the
+    summary's). NaN for error trials."""
     s = trial.summary
     nan = float("nan")
     if trial.error:
-        return {name: nan for name in (*METRICS, "l_rmse", "presence_accuracy",
-                                       "type_accuracy")}
+        return {name: nan for name in (*METRICS, *ESTIMATE_METRICS)}
     estimated = estimated_mean_abs_l(trial.series)
     return {"mean_abs_l": float(s.mean_abs_l), "mean_abs_l_estimated": estimated,
             "mean_abs_l_controller": estimated if trial.cpm else float(s.mean_abs_l),
             "swept_angle_norm": float(s.swept_angle_norm), "l_rmse": float(s.l_rmse),
+            "l_rmse_centre": trial_centre_rmse(trial),
             "presence_accuracy": float(s.presence_accuracy),
             "type_accuracy": float(s.type_accuracy)}
 
 
+def trial_centre_rmse(trial: EvalTrial) -> float:
+    """The trial's l̂ RMSE (m) against the contact centre: the summary's `l_rmse_centre`, or, in
+    a record written before that field, `centre_rmse` of its series (NaN where the series hold
+    no centre or no estimate)."""
+    value = float(trial.summary.l_rmse_centre)
+    series = trial.series
+    if np.isfinite(value) or not trial.cpm or "contact_centre" not in series \
+            or "contact" not in series:
+        return value
+    return centre_rmse(series["contact"], series["contact_centre"], series["estimated_contact"])
+
+
 def condition_metrics(evaluation: Evaluation) -> dict:
-    """Metrics of a condition: for each of METRICS, l_rmse, presence_accuracy and type_accuracy
-    a (mean, standard error, n) over its trials (NaN trials left out), plus "trials" (count)
-    and "cpm" (any trial driven by a CPM)."""
-    per_trial = [trial_metrics(t) for t in evaluation.trials]
-    result = {"trials": len(evaluation.trials), "cpm": any(t.cpm for t in evaluation.trials)}
-    for name in (*METRICS, "l_rmse", "presence_accuracy", "type_accuracy"):
+    """Metrics of a condition: for each of METRICS and ESTIMATE_METRICS a (mean, standard error,
+    n) over its trials (NaN trials left out), plus "trials" (count) and "cpm" (any trial driven
+    by a CPM)."""
+    return trials_metrics(evaluation.trials)
+
+
+def trials_metrics(trials) -> dict:
+    """`condition_metrics` of a list of EvalTrials (e.g. one cell's)."""
+    trials = list(trials)
+    per_trial = [trial_metrics(t) for t in trials]
+    result = {"trials": len(trials), "cpm": any(t.cpm for t in trials)}
+    for name in (*METRICS, *ESTIMATE_METRICS):
         result[name] = mean_se(m[name] for m in per_trial)
     return result
 
@@ -86,29 +110,31 @@ def _pm(stat, digits=3, scale=1.0) -> str:
 
 def metrics_markdown(evaluations) -> str:
     header = ["condition", "trials", "mean \\|l\\| true (m)", "mean \\|l̂\\| est. (m)",
-              "ΔΘ_norm (rad/s)", "l̂ RMSE (m)", "presence acc. (%)", "type acc. (%)"]
+              "ΔΘ_norm (rad/s)", "l̂ RMSE label (m)", "l̂ RMSE centre (m)", "presence acc. (%)",
+              "type acc. (%)"]
     rows = []
     for evaluation in evaluations:
         m = condition_metrics(evaluation)
         presence = _pm(m["presence_accuracy"], 2, 100.0)
         kind = _pm(m["type_accuracy"], 2, 100.0)
-        published = PUBLISHED["presence_accuracy_percent"].get(evaluation.condition)
+        published = PUBLISHED["presence_accuracy_percent"].get(evaluation.paper_condition)
         if published is not None:
             presence += f" (paper {published:.2f})"
-        published = PUBLISHED["type_accuracy_percent"].get(evaluation.condition)
+        published = PUBLISHED["type_accuracy_percent"].get(evaluation.paper_condition)
         if published is not None:
             kind += f" (paper {published:.2f})"
         rows.append([evaluation.condition, m["trials"], _pm(m["mean_abs_l"]),
                      _pm(m["mean_abs_l_estimated"]), _pm(m["swept_angle_norm"], 4),
-                     _pm(m["l_rmse"], 4), presence, kind])
+                     _pm(m["l_rmse"], 4), _pm(m["l_rmse_centre"], 4), presence, kind])
     return markdown_table(header, rows)
 
 
 # ---------------------------------------------------------------- Wilcoxon tests
 
 def pair_key(trial: EvalTrial) -> tuple:
-    """What pairs trials across conditions: (object, friction, target)."""
-    return (trial.object, trial.friction, trial.target)
+    """What pairs trials across conditions: (object file stem, friction, target); the file, not
+    the table's cell, so that two family objects of one shape class stay apart."""
+    return (Path(trial.spec.object).stem, friction_name(trial.spec.friction), trial.target)
 
 
 def paired_values(trials_a, trials_b, metric: str) -> tuple[list, np.ndarray, np.ndarray]:
@@ -153,18 +179,21 @@ def wilcoxon_tests(evaluations) -> list[dict]:
     """The report's tests, each a dict: kind ("between" conditions or "within" one), a, b (the
     compared conditions; for "within" both the same), metric_a, metric_b (keys of
     `trial_metrics`), label, and the `wilcoxon_test` fields. Between: WILCOXON_PAIRS on the true
-    mean |l|, the mean |l| the controller used and ΔΘ_norm, trials paired by (object, friction,
-    target). Within each CPM condition: true vs estimated mean |l|, paired per trial."""
-    by_name = {e.condition: e for e in evaluations}
+    mean |l|, the mean |l| the controller used and ΔΘ_norm, trials paired by `pair_key`, for
+    the evaluations whose `paper_condition`s are a pair, then the same between the evaluations
+    of one paper condition run with different models (`load_evaluations` tells them apart).
+    Within each CPM condition: true vs estimated mean |l|, paired per trial."""
+    between = [(a, b) for first, second in WILCOXON_PAIRS for a in evaluations
+               for b in evaluations if (a.paper_condition, b.paper_condition) == (first, second)]
+    between += [(a, b) for i, a in enumerate(evaluations) for b in evaluations[i + 1:]
+                if a.paper_condition == b.paper_condition]
     tests = []
-    for first, second in WILCOXON_PAIRS:
-        if first not in by_name or second not in by_name:
-            continue
+    for first, second in between:
         for metric in ("mean_abs_l", "mean_abs_l_controller", "swept_angle_norm"):
-            _, a, b = paired_values(by_name[first].trials, by_name[second].trials, metric)
-            tests.append({"kind": "between", "a": first, "b": second, "metric_a": metric,
-                          "metric_b": metric,
-                          "label": f"{first} vs {second}: {METRICS[metric]}",
+            _, a, b = paired_values(first.trials, second.trials, metric)
+            tests.append({"kind": "between", "a": first.condition, "b": second.condition,
+                          "metric_a": metric, "metric_b": metric,
+                          "label": f"{first.condition} vs {second.condition}: {METRICS[metric]}",
                           **wilcoxon_test(a, b)})
     for evaluation in evaluations:
         if not condition_metrics(evaluation)["cpm"]:

@@ -1,33 +1,22 @@
 """Success tables: counts per (object, friction) cell, shared by the report and the campaign
 summary.
 
-A trial's cell is its object (the file stem) and its friction set's name (`friction_name`:
-"0.3,0.35" is "mu1"). Both tables take their rows and columns from the cells the trials used;
-the report's shows the paper's published count (docs/paper.md §5.6) beside ours only in the
-paper's own cells of the paper's own conditions. Verdicts come from
-`drake_push.experiments.summary` (`paper_success`, `true_success`).
+A trial's cell is its object and its friction (`drake_push.report.cells.trial_cell`: a
+catalogue object by its file stem, a family object by its shape class; a friction by its set's
+name, "0.3,0.35" is "mu1", or "sampled" for a family object's own pair). Both tables take their
+rows and columns from the cells the trials used; the report's shows the paper's published count
+(docs/paper.md §5.6) beside ours only in the paper's own cells of the paper's own conditions.
+Verdicts come from `drake_push.experiments.summary` (`paper_success`, `true_success`).
 """
 
-from pathlib import Path
-
-from drake_push.experiments.paper import FRICTION_LABELS, OBJECT_LABELS, PAPER_COLUMNS, PUBLISHED
+from drake_push.experiments.paper import PAPER_COLUMNS, PUBLISHED
 from drake_push.experiments.summary import verdict
-from drake_push.sim.world import friction_name
+from drake_push.report.cells import cell_label, trial_cell
+
+__all__ = ["cell_label", "trial_cell"]  # re-exported: the cells' names where the tables are
 
 NO_PAPER_VALUE = "–"
 """The paper's value of a paper cell that the paper did not publish for the condition."""
-
-
-def trial_cell(spec) -> tuple[str, str]:
-    """The (object, friction) cell of a TrialSpec: the object's file stem and the friction
-    set's name."""
-    return (Path(spec.object).stem, friction_name(spec.friction))
-
-
-def cell_label(cell) -> str:
-    """"Box μ1" for the paper's cells, "lbox 0.4,0.5" for others."""
-    obj, friction = cell
-    return f"{OBJECT_LABELS.get(obj, obj)} {FRICTION_LABELS.get(friction, friction)}"
 
 
 def count_cells(outcomes) -> dict:
@@ -60,7 +49,8 @@ def markdown_table(header, rows) -> str:
 
 def object_friction_table(pairs, judge: str = "true") -> list[str]:
     """Markdown lines of one system's successes (`verdict(summary, judge)`) of (spec, summary)
-    pairs: a row per object, a column per friction set, totals; ends with a blank line."""
+    pairs: a row per object (a family object's shape class), a column per friction set,
+    totals; ends with a blank line."""
     pairs = list(pairs)
     counts = count_cells((trial_cell(spec), verdict(summary, judge)) for spec, summary in pairs)
     objects = list(dict.fromkeys(obj for obj, _ in counts))
@@ -136,18 +126,19 @@ def format_total(ours, paper_percent=None) -> str:
 
 def success_table_rows(evaluations, judge: str = "paper") -> tuple[list, list]:
     """(header, rows) of the report's success table: a row per condition, a column per cell
-    the trials used (`table_cells`) as "ours (paper)" (`paper_cell_value`), and the total over
-    all the condition's trials (the paper's rate beside it where `paper_total_value` has one)."""
+    the trials used (`table_cells`) as "ours (paper)" (`paper_cell_value` of the evaluation's
+    `paper_condition`), and the total over all the condition's trials (the paper's rate beside
+    it where `paper_total_value` has one)."""
     cells = table_cells(evaluations)
     header = ["condition"] + [cell_label(c) for c in cells] + ["total"]
     rows = []
     for evaluation in evaluations:
         counts = success_counts(evaluation.trials, judge)
         used = [c for c in counts if c != "total"]
+        paper = evaluation.paper_condition
         row = [evaluation.condition]
-        row += [format_cell(counts.get(c, (0, 0)), paper_cell_value(evaluation.condition, c))
-                for c in cells]
-        row.append(format_total(counts["total"], paper_total_value(evaluation.condition, used)))
+        row += [format_cell(counts.get(c, (0, 0)), paper_cell_value(paper, c)) for c in cells]
+        row.append(format_total(counts["total"], paper_total_value(paper, used)))
         rows.append(row)
     return header, rows
 
