@@ -505,3 +505,24 @@ def test_summary_gives_both_verdicts_where_a_cpm_drove():
     # The skin's own verdicts agree: one table, as before.
     skin = [(spec, dataclasses.replace(s, success_estimated=s.success)) for spec, s in finished]
     assert "estimated" not in summary_markdown(skin)
+
+
+def test_limit_runs_the_first_trials_of_the_campaign(tmp_path):
+    """--limit N keeps the first N specs in the campaign's order (so a larger N extends the
+    same folder), and a family preset's first N cycle through its classes."""
+    full = [s.key for s in _parsed_specs(cli_args(tmp_path))]
+    assert len(full) == 12
+    assert [s.key for s in _parsed_specs(cli_args(tmp_path, "--limit", "5"))] == full[:5]
+    assert [s.key for s in _parsed_specs(cli_args(tmp_path, "--limit", "50"))] == full
+    family = _parsed_specs(["campaign", "--system", "lidar", "--campaign", "family-test",
+                            "--out", str(tmp_path), "--limit", "6"])
+    assert len(family) == 6
+    assert len({Path(s.object).stem.split("_", 2)[2] for s in family}) == 4  # 4 test classes
+    with pytest.raises(SystemExit):
+        _parsed_specs(cli_args(tmp_path, "--limit", "0"))
+
+
+def _parsed_specs(argv):
+    parser = argparse.ArgumentParser()
+    register_campaign_commands(parser.add_subparsers(dest="command"))
+    return specs_from_args(parser.parse_args(argv))

@@ -11,9 +11,18 @@ Bad input raises ValueError anywhere below; `main` prints it as one line and exi
 
 import argparse
 
-from drake_push.cli import campaign, objects, perceive, reproduce, robustness, run, train
+from drake_push.cli import (
+    campaign,
+    dagger,
+    objects,
+    perceive,
+    reproduce,
+    robustness,
+    run,
+    train,
+)
 
-COMMAND_MODULES = (run, campaign, train, reproduce, robustness, objects, perceive)
+COMMAND_MODULES = (run, campaign, train, dagger, reproduce, robustness, objects, perceive)
 """The command modules, each with `register(commands)`."""
 
 

@@ -44,6 +44,7 @@ def register(subparsers) -> None:
     collect.add_argument("--system", default=None,
                          help=f"replace the campaign's system (presets: {RECORD_SYSTEM})")
     add_campaign_run_arguments(collect)
+    _add_limit(collect)
     collect.set_defaults(func=cmd_campaign)
 
     campaign = subparsers.add_parser(
@@ -64,6 +65,7 @@ def register(subparsers) -> None:
                           help="custom grid: 'X,Y' pairs separated by ';' or tt, val, nt")
     campaign.add_argument("--seeds", default=None, help="custom grid: seeds, e.g. 0,1,2")
     add_campaign_run_arguments(campaign)
+    _add_limit(campaign)
     campaign.set_defaults(func=cmd_campaign)
 
     dataset = subparsers.add_parser(
@@ -77,6 +79,13 @@ def register(subparsers) -> None:
     dataset.add_argument("--out", type=Path, required=True, help="the .npz file to write")
     dataset.add_argument("--window", type=positive_int, default=20)
     dataset.set_defaults(func=cmd_dataset)
+
+
+def _add_limit(parser) -> None:
+    parser.add_argument("--limit", type=positive_int, default=None, metavar="N",
+                        help="run only the campaign's first N trials (in the preset's order; "
+                             "a family preset's first N cover its classes in turn); rerun with "
+                             "a larger N to extend the folder")
 
 
 def specs_from_args(args) -> list:
@@ -108,6 +117,9 @@ def specs_from_args(args) -> list:
             else PAPER_FRICTIONS,
             parse_targets(grid["targets"]),
             parse_seeds(grid["seeds"]) if grid["seeds"] is not None else (0,))
+    limit = getattr(args, "limit", None)
+    if limit is not None:
+        specs = specs[:limit]
     return with_overrides(specs, run_overrides(args))
 
 

@@ -26,7 +26,6 @@ DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_thread
 def register(subparsers) -> argparse.ArgumentParser:
     """Adds the `train` command to an argparse subparsers object; returns its parser. The
     command's function is in `args.func` (returns the exit code). Imports no torch."""
-    defaults = argparse.Namespace(**DEFAULTS)
     train = subparsers.add_parser(
         "train", help="train the Contact Perception Module (CLE + CTE LSTMs) on a dataset",
         description="Train the CPM on the windows of a contact dataset (built with "
@@ -38,42 +37,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     train.add_argument("--descriptor", default="lidar",
                        help="which descriptor's windows to train on: lidar or rgbd "
                             "(default: lidar)")
-    train.add_argument("--epochs", type=positive_int, default=defaults.epochs,
-                       help=f"epochs (default: {defaults.epochs})")
-    train.add_argument("--seed", type=non_negative_int, default=defaults.seed,
-                       help=f"seed of the initialisation and shuffling (default: {defaults.seed})")
-    train.add_argument("--batch-size", type=positive_int, default=defaults.batch_size,
-                       help=f"windows per mini-batch (default: {defaults.batch_size})")
-    train.add_argument("--lr", type=positive_float, default=defaults.lr,
-                       help=f"Adam learning rate (default: {defaults.lr:g})")
-    train.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
-                       help="torch threads; a run is reproducible for a fixed count, 0 leaves "
-                            f"torch's default (default: {defaults.num_threads})")
-    train.add_argument("--subsample", type=positive_int, default=defaults.epoch_subsample,
-                       help="k: each epoch fits every k-th training window, the offset "
-                            "rotating by epoch; 1 fits all of them every epoch (default: "
-                            f"{defaults.epoch_subsample})")
-    train.add_argument("--cle-windows", choices=("contact", "all"),
-                       default=defaults.cle_windows,
-                       help="fit the CLE on the windows with contact only, or on all "
-                            f"(default: {defaults.cle_windows})")
-    train.add_argument("--uncertainty", choices=("none", "ensemble", "heteroscedastic"),
-                       default=defaults.uncertainty,
-                       help="σ_l of the contact location: a deep ensemble of CLEs or a CLE with "
-                            "a variance head (Gaussian NLL); models/README.md compares them "
-                            f"(default: {defaults.uncertainty})")
-    train.add_argument("--ensemble-size", type=positive_int, default=defaults.ensemble_size,
-                       help=f"CLE members of an ensemble (default: {defaults.ensemble_size})")
-    train.add_argument("--ensemble-member", choices=("plain", "heteroscedastic"),
-                       default=defaults.ensemble_member,
-                       help="the ensemble's CLEs: plain or each with a variance head "
-                            f"(default: {defaults.ensemble_member})")
-    train.add_argument("--patience", type=non_negative_int, default=defaults.patience,
-                       help="stop a network after this many epochs without a better validation "
-                            f"loss; 0 never stops early (default: {defaults.patience})")
-    train.add_argument("--sigma-floor", type=non_negative_float, default=defaults.sigma_floor,
-                       help="σ_l floor (m) added in quadrature (default: "
-                            f"{defaults.sigma_floor:g})")
+    add_training_arguments(train)
     train.add_argument("--system", default=None,
                        help="system name or YAML whose sensors.descriptor the dataset was "
                             "recorded with (default: the default DescriptorConfig)")
@@ -82,22 +46,71 @@ def register(subparsers) -> argparse.ArgumentParser:
     return train
 
 
+def add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """The training options shared by `train` and `dagger`; `training_config(args)` reads them."""
+    defaults = argparse.Namespace(**DEFAULTS)
+    parser.add_argument("--epochs", type=positive_int, default=defaults.epochs,
+                       help=f"epochs (default: {defaults.epochs})")
+    parser.add_argument("--seed", type=non_negative_int, default=defaults.seed,
+                       help=f"seed of the initialisation and shuffling (default: {defaults.seed})")
+    parser.add_argument("--batch-size", type=positive_int, default=defaults.batch_size,
+                       help=f"windows per mini-batch (default: {defaults.batch_size})")
+    parser.add_argument("--lr", type=positive_float, default=defaults.lr,
+                       help=f"Adam learning rate (default: {defaults.lr:g})")
+    parser.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
+                       help="torch threads; a run is reproducible for a fixed count, 0 leaves "
+                            f"torch's default (default: {defaults.num_threads})")
+    parser.add_argument("--subsample", type=positive_int, default=defaults.epoch_subsample,
+                       help="k: each epoch fits every k-th training window, the offset "
+                            "rotating by epoch; 1 fits all of them every epoch (default: "
+                            f"{defaults.epoch_subsample})")
+    parser.add_argument("--cle-windows", choices=("contact", "all"),
+                       default=defaults.cle_windows,
+                       help="fit the CLE on the windows with contact only, or on all "
+                            f"(default: {defaults.cle_windows})")
+    parser.add_argument("--uncertainty", choices=("none", "ensemble", "heteroscedastic"),
+                       default=defaults.uncertainty,
+                       help="σ_l of the contact location: a deep ensemble of CLEs or a CLE with "
+                            "a variance head (Gaussian NLL); models/README.md compares them "
+                            f"(default: {defaults.uncertainty})")
+    parser.add_argument("--ensemble-size", type=positive_int, default=defaults.ensemble_size,
+                       help=f"CLE members of an ensemble (default: {defaults.ensemble_size})")
+    parser.add_argument("--ensemble-member", choices=("plain", "heteroscedastic"),
+                       default=defaults.ensemble_member,
+                       help="the ensemble's CLEs: plain or each with a variance head "
+                            f"(default: {defaults.ensemble_member})")
+    parser.add_argument("--patience", type=non_negative_int, default=defaults.patience,
+                       help="stop a network after this many epochs without a better validation "
+                            f"loss; 0 never stops early (default: {defaults.patience})")
+    parser.add_argument("--sigma-floor", type=non_negative_float, default=defaults.sigma_floor,
+                       help="σ_l floor (m) added in quadrature (default: "
+                            f"{defaults.sigma_floor:g})")
+
+
+def training_config(args):
+    """The TrainingConfig of `add_training_arguments`'s options (imports torch)."""
+    # lazy: training imports torch (≈ 1 s), which no other command's parser should pay for
+    from drake_push.perception.training import TrainingConfig
+
+    return TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
+                          lr=args.lr, num_threads=args.threads,
+                          epoch_subsample=args.subsample, cle_windows=args.cle_windows,
+                          uncertainty=args.uncertainty, ensemble_size=args.ensemble_size,
+                          ensemble_member=args.ensemble_member, patience=args.patience,
+                          sigma_floor=args.sigma_floor, progress=not args.no_progress)
+
+
 def cmd_train(args) -> int:
     """Runs `drake-push train`; ValueErrors propagate (the CLI prints them)."""
     # lazy: training imports torch (≈ 1 s), which no other command's parser should pay for
-    from drake_push.perception.training import TrainingConfig, train_from_dataset
+    from drake_push.perception.training import train_from_dataset
 
     if args.descriptor.removesuffix("_descriptor") not in ("lidar", "rgbd"):
         raise ValueError(f"--descriptor must be lidar or rgbd, got {args.descriptor!r}")
     descriptor_config = None
     if args.system is not None:
         descriptor_config = load_system_config(args.system).sensors.descriptor
-    config = TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
-                            lr=args.lr, num_threads=args.threads,
-                            epoch_subsample=args.subsample, cle_windows=args.cle_windows,
-                            uncertainty=args.uncertainty, ensemble_size=args.ensemble_size,
-                            ensemble_member=args.ensemble_member, patience=args.patience,
-                            sigma_floor=args.sigma_floor, progress=not args.no_progress)
+    config = training_config(args)
     result = train_from_dataset(args.data, args.out, args.descriptor, config, descriptor_config)
     m = result.metrics
     print(f"trained in {result.wall_time:.1f} s on {m['windows']} validation windows: "
