@@ -201,11 +201,34 @@ def filter_and_classify(config: TactileSkinConfig, profile: np.ndarray, touched:
     return profile, profile >= threshold, kind, l
 
 
+def polygon_members(face_data) -> tuple[np.ndarray, np.ndarray]:
+    """Parses a PolygonSurfaceMesh's `face_data()` ([n₀, v…, n₁, v…, …]: each polygon's vertex
+    count, then its vertex indices) into (members, offsets): the polygons' vertex indices one
+    after the other, and where each polygon's run starts in `members` (for `ufunc.reduceat`)."""
+    counts = list(face_data)
+    face_data = np.asarray(counts, dtype=np.intp)
+    starts, i, size = [], 0, len(counts)
+    while i < size:
+        starts.append(i)
+        i += counts[i] + 1
+    if i != size:
+        raise ValueError(f"face_data must be polygon runs [count, vertex indices...], got a "
+                         f"run overrunning its {size} entries")
+    keep = np.ones(size, dtype=bool)
+    keep[starts] = False
+    offsets = np.zeros(len(starts), dtype=np.intp)
+    np.cumsum(face_data[starts[:-1]], out=offsets[1:])
+    return face_data[keep], offsets
+
+
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
                  base_pose: np.ndarray) -> ContactPatch:
     """Collects the bumper–object hydroelastic polygons of `contact_results` in the base frame
     R given the base pose [x, y, θ] in the world. A polygon's force is its centroid pressure ×
-    its area, exact for the linear pressure field on it."""
+    its area, exact for the linear pressure field on it.
+
+    The mesh is read with one binding call per vertex and three per polygon (pydrake has no bulk
+    accessor for polygon meshes): through `map`, which costs less than a Python loop."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)
     parts = []
@@ -215,20 +238,14 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
         if not (ids & bumper_ids and ids & object_ids):
             continue
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
-        vertices = np.array([mesh.vertex(v) for v in range(mesh.num_vertices())])
+        vertices = np.array(list(map(mesh.vertex, range(mesh.num_vertices()))))
         vertex_y = -s * (vertices[:, 0] - x) + c * (vertices[:, 1] - y)
-        face_data = np.asarray(mesh.face_data())
-        starts = [0]
-        for _ in range(mesh.num_faces() - 1):
-            starts.append(starts[-1] + face_data[starts[-1]] + 1)
-        starts = np.array(starts)
-        counts = face_data[starts]
-        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        members = np.delete(face_data, starts)
+        members, offsets = polygon_members(mesh.face_data())
         y_members = vertex_y[members]
-        centroids = [mesh.element_centroid(f) for f in range(mesh.num_faces())]
-        force = np.array([field.EvaluateCartesian(f, p) * mesh.area(f)
-                          for f, p in enumerate(centroids)])
+        faces = range(mesh.num_faces())
+        centroids = list(map(mesh.element_centroid, faces))
+        force = (np.array(list(map(field.EvaluateCartesian, faces, centroids)))
+                 * np.array(list(map(mesh.area, faces))))
         centroids = np.array(centroids)
         parts.append((np.minimum.reduceat(y_members, offsets),
                       np.maximum.reduceat(y_members, offsets),
