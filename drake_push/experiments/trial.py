@@ -150,13 +150,19 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
     log = loggers["base_pose"]
     recorded = [0]
     bar = _progress_bar(limits, progress)
+    # The monitor runs after every plant step (10 per record period by default): before half
+    # way to the next record instant no sample can be new, so it returns on the time alone.
+    half_period = 0.5 * limits.record_period
+    did_nothing = EventStatus.DidNothing()
 
     def monitor(root_context):
+        t = root_context.get_time()
+        if t < recorded[0] * limits.record_period - half_period:
+            return did_nothing
         count = log.FindLog(root_context).num_samples()
         if count == recorded[0]:
-            return EventStatus.DidNothing()
+            return did_nothing
         recorded[0] = count
-        t = root_context.get_time()
         context = station.GetMyContextFromRoot(root_context)
         if clouds is not None:
             clouds.append(cloud_port.Eval(context).xyzs().T.copy())
