@@ -14,6 +14,7 @@ from drake_push.experiments.dagger import (
     round_specs,
 )
 from drake_push.experiments.executors import make_executor
+from drake_push.experiments.paper import preset_specs
 from drake_push.experiments.spec import grid_specs
 from drake_push.experiments.summary import TrialSummary
 
@@ -66,6 +67,9 @@ def test_round_specs_drive_with_the_previous_model_and_vary_the_lidar(tmp_path):
                       max_time=60.0)
     specs = round_specs(plan, plan.campaigns[0], tmp_path / "c", tmp_path / "model")
     assert len(specs) == 4 and {s.system for s in specs} == {"lidar_delivery"}
+    # spread over the preset's 156 trials: its first, the last no-contact one, two between
+    assert [s.object for s in specs][:3] == ["box", "cylinder", "nonuniform_box"]
+    assert [s.target for s in specs][0] == preset_specs("paper-train")[0].target
     overrides = [dict(s.overrides) for s in specs]
     assert all(o["cpm.model_dir"] == str((tmp_path / "model").resolve()) for o in overrides)
     assert all(o["trial.max_time"] == 60.0 for o in overrides)

@@ -35,8 +35,9 @@ def register(subparsers) -> None:
                         help="campaign folders of the validation windows")
     parser.add_argument("--campaign", action="append", required=True, type=RoundCampaign.parse,
                         metavar="PRESET[:N]",
-                        help="a preset the rounds push on, optionally its first N trials "
-                             "(repeatable), e.g. paper-train or family-train:60")
+                        help="a preset the rounds push on, optionally N of its trials spread "
+                             "evenly over it (repeatable), e.g. paper-train:78 or "
+                             "family-train:60")
     parser.add_argument("--system", default="lidar_delivery",
                         help="the system whose CPM drives (default: lidar_delivery)")
     parser.add_argument("--model", type=Path, default=None, metavar="DIR",

@@ -46,18 +46,20 @@ from drake_push.io import write_text_atomic
 
 @dataclass
 class RoundCampaign:
-    """One campaign of every round: a preset and how many of its first trials (0: all)."""
+    """One campaign of every round: a preset and how many of its trials (0: all), spread evenly
+    over the preset's order (paper-train:78 is every other trial, so every object and friction
+    set keeps half its targets)."""
 
     preset: str
     limit: int = 0
 
     @staticmethod
     def parse(text: str) -> "RoundCampaign":
-        """'PRESET' or 'PRESET:N' (its first N trials)."""
+        """'PRESET' or 'PRESET:N' (N of its trials, spread evenly)."""
         preset, _, count = str(text).partition(":")
         if preset not in PRESETS:
             raise ValueError(f"dagger campaign {text!r}: unknown preset {preset!r}, expected one "
-                             f"of {sorted(PRESETS)} (optionally ':N' for its first N trials)")
+                             f"of {sorted(PRESETS)} (optionally ':N' for N of its trials)")
         if count and not (count.isdigit() and int(count) > 0):
             raise ValueError(f"dagger campaign {text!r}: the trial count after ':' must be a "
                              f"positive integer, got {count!r}")
@@ -146,8 +148,9 @@ def in_loop_figures(summaries) -> dict:
 def round_specs(plan: DaggerPlan, campaign: RoundCampaign, folder: Path, driver) -> list:
     """The specs of one round campaign, driven by the model folder `driver` (None: shipped)."""
     specs = preset_specs(campaign.preset, plan.system, objects_dir=folder / "objects")
-    if campaign.limit:
-        specs = specs[:campaign.limit]
+    if campaign.limit and campaign.limit < len(specs):
+        index = np.unique(np.linspace(0, len(specs) - 1, campaign.limit).round().astype(int))
+        specs = [specs[i] for i in index]
     specs = training_collection_specs(specs)
     overrides = []
     if driver is not None:
