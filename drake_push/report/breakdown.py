@@ -21,7 +21,8 @@ FIGURE_HEADER = ["trials", "paper verdict", "true verdict",
                  "l̂ RMSE centre (cm)", "type acc. (%)"]
 
 
-def _count(flags) -> str:
+def share_text(flags) -> str:
+    """"s/n = p %" of the true ones among boolean `flags`; "–" for none."""
     flags = [bool(f) for f in flags]
     counts = (sum(flags), len(flags))
     return f"{ratio(counts)} = {percent(counts)}" if flags else "–"
@@ -38,8 +39,8 @@ def figure_cells(trials) -> list[str]:
     near = [not t.error and np.isfinite(t.summary.min_distance)
             and t.summary.min_distance < TRUE_NEAR_M for t in trials]
     metrics = trials_metrics(trials)
-    return [str(len(trials)), _count(t.success_paper for t in trials),
-            _count(t.success_true for t in trials), _count(near),
+    return [str(len(trials)), share_text(t.success_paper for t in trials),
+            share_text(t.success_true for t in trials), share_text(near),
             _mean(metrics["l_rmse"], 100.0), _mean(metrics["l_rmse_centre"], 100.0),
             _mean(metrics["type_accuracy"], 100.0)]
 

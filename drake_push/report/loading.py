@@ -33,7 +33,7 @@ from drake_push.experiments.summary import TrialSummary, paper_success, true_suc
 from drake_push.report.cells import shape_class, trial_cell
 
 SERIES_KEYS = ("time", "base_pose", "object_pose", "contact", "contact_distance",
-               "estimated_contact", "contact_centre")
+               "estimated_contact", "contact_centre", "contact_sigma")
 """The series the report reads (the rest of a trial file, e.g. taxels or clouds, is not
 loaded)."""
 

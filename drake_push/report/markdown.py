@@ -5,7 +5,9 @@ Success is judged two ways (`drake_push.experiments.summary`): the paper's (`pap
 the contact point the controller used — the estimate where a CPM drives — came within 5 cm of
 the target) and the true one (`true_success`). Error trials count as failures either way.
 
-The report holds: an overview, a line per condition (`breakdown`), the success tables (ours
+The report holds: an overview, a line per condition (`breakdown`), the delivery table (both
+verdicts, true min-distance percentiles, push time against the contact sensor: `delivery`), the
+in-loop σ_l calibration of the conditions that record σ (`uncertainty`), the success tables (ours
 (paper) per object × friction, `tables`; a family object counts in its shape class's row,
 `cells`), the same figures per object and friction of each condition (`breakdown`), the
 failures with a short reason each (`failures`), the per-condition metrics and the Wilcoxon
@@ -21,6 +23,7 @@ import numpy as np
 from drake_push.experiments.paper import PAPER_COLUMNS
 from drake_push.io import write_text_atomic
 from drake_push.report.breakdown import TRUE_NEAR_M, cells_markdown, overview_markdown
+from drake_push.report.delivery import delivery_markdown
 from drake_push.report.failures import failures_markdown, plural
 from drake_push.report.figures import plot_metrics, plot_min_distance, plot_paths
 from drake_push.report.loading import GROUP_BY, grouped, load_evaluations
@@ -31,6 +34,11 @@ from drake_push.report.statistics import (
     wilcoxon_tests,
 )
 from drake_push.report.tables import markdown_table, success_table_markdown, table_cells
+from drake_push.report.uncertainty import (
+    calibration_section,
+    in_loop_reports,
+    plot_in_loop_reliability,
+)
 
 
 def _duration(seconds) -> str:
@@ -125,10 +133,16 @@ def _grouped_tables(evaluations, group_by: str, table) -> list[str]:
     return sections
 
 
-def report_markdown(evaluations, tests, figures: dict, group_by: str = "none") -> str:
-    """The text of report.md; `figures` maps "metrics" and (condition, "min_distance" |
-    "paths") to the figure files (linked relative to report.md); `group_by` (GROUP_BY) splits
-    the success, closeness and metrics tables into one per group."""
+def report_markdown(evaluations, tests, figures: dict, group_by: str = "none",
+                    calibration: dict | None = None) -> str:
+    """The text of report.md; `figures` maps "metrics", "reliability" and (condition,
+    "min_distance" | "paths") to the figure files (linked relative to report.md); `group_by`
+    (GROUP_BY) splits the success, closeness and metrics tables into one per group (and orders
+    the overview's and the delivery table's rows by group); `calibration` the in-loop σ_l
+    reports by condition (`uncertainty.in_loop_reports`; None: computed here)."""
+    if calibration is None:
+        calibration = in_loop_reports(evaluations)
+
     def link(key, alt):
         path = figures.get(key)
         return f"![{alt}]({Path(path).name})" if path else ""
@@ -146,6 +160,20 @@ def report_markdown(evaluations, tests, figures: dict, group_by: str = "none") -
                  "region (the continuous truth), over the samples where both see contact, and "
                  "the contact-type accuracy, means over the trials driven by a CPM."), "",
                 overview_markdown(evaluations, group_by), "",
+                "## Delivery", "",
+                ("Did the object get there, and how fast: both verdicts (error trials count as "
+                 "failures); the 10th / 50th / 90th percentile of the true contact point's "
+                 "closest distance to the target over the trials whose skin touched the object "
+                 "(error trials and those that never touched left out, their number beside "
+                 "p90); the median push time, the trial's simulated time until it ended "
+                 "(stopped, success, contact lost, or the time limit for a timeout) over all "
+                 "its trials but the error trials; and, where the report has a contact-sensor "
+                 "folder of the same campaign, the median over the specs both ran (object "
+                 "file, friction, target; seeds averaged) of push time / the contact sensor's "
+                 "push time."), "",
+                delivery_markdown(evaluations, group_by), "",
+                "## σ_l calibration in the loop", "",
+                *calibration_section(evaluations, calibration, figures.get("reliability")),
                 "## Success rates", "",
                 ("Successes per object and friction set, ours (paper); a family object counts "
                  "in its shape class (\"l_shape (family)\"), on its own sampled friction pair "
@@ -206,10 +234,10 @@ def report_markdown(evaluations, tests, figures: dict, group_by: str = "none") -
 def write_report(eval_dirs, out_dir, group_by: str = "none") -> Path:
     """Reads the evaluation folders `eval_dirs` (one condition each, `load_evaluations`) and
     writes `out_dir/report.md` (`report_markdown`, tables grouped by `group_by`) with the
-    figures min_distance_<slug>.png and paths_<slug>.png per condition and metrics.png beside it
-    (every file atomically). Returns the report's path. ValueError if `group_by` is not one of
-    GROUP_BY, a folder does not exist, has no finished trials, or two folders are the same
-    condition with the same model."""
+    figures min_distance_<slug>.png and paths_<slug>.png per condition, metrics.png and, where a
+    condition records σ_l, reliability.png beside it (every file atomically). Returns the
+    report's path. ValueError if `group_by` is not one of GROUP_BY, a folder does not exist,
+    has no finished trials, or two folders are the same condition with the same model."""
     if group_by not in GROUP_BY:
         raise ValueError(f"group_by must be one of {list(GROUP_BY)}, got {group_by!r}")
     evaluations = load_evaluations(eval_dirs)
@@ -226,5 +254,9 @@ def write_report(eval_dirs, out_dir, group_by: str = "none") -> Path:
             e, out_dir / f"min_distance_{slug}.png")
         figures[(e.condition, "paths")] = plot_paths(e, out_dir / f"paths_{slug}.png")
     figures["metrics"] = plot_metrics(evaluations, tests, out_dir / "metrics.png")
+    calibration = in_loop_reports(evaluations)
+    if calibration:
+        figures["reliability"] = plot_in_loop_reliability(calibration,
+                                                          out_dir / "reliability.png")
     return write_text_atomic(out_dir / "report.md",
-                             report_markdown(evaluations, tests, figures, group_by))
+                             report_markdown(evaluations, tests, figures, group_by, calibration))

@@ -137,14 +137,16 @@ def pair_key(trial: EvalTrial) -> tuple:
     return (Path(trial.spec.object).stem, friction_name(trial.spec.friction), trial.target)
 
 
-def paired_values(trials_a, trials_b, metric: str) -> tuple[list, np.ndarray, np.ndarray]:
-    """(keys, a, b): the `metric` (a key of `trial_metrics`) of the trials of both lists paired
-    by `pair_key` (several trials of one key, e.g. seeds, are averaged), pairs with a NaN side
-    left out; keys sorted."""
+def paired_values(trials_a, trials_b, metric) -> tuple[list, np.ndarray, np.ndarray]:
+    """(keys, a, b): the `metric` (a key of `trial_metrics`, or a function of an EvalTrial
+    giving a float) of the trials of both lists paired by `pair_key` (several trials of one
+    key, e.g. seeds, are averaged), pairs with a NaN side left out; keys sorted."""
+    value = metric if callable(metric) else (lambda trial: trial_metrics(trial)[metric])
+
     def by_key(trials):
         groups = {}
         for trial in trials:
-            groups.setdefault(pair_key(trial), []).append(trial_metrics(trial)[metric])
+            groups.setdefault(pair_key(trial), []).append(value(trial))
         return {k: float(np.mean(v)) for k, v in groups.items()}
 
     a, b = by_key(trials_a), by_key(trials_b)
