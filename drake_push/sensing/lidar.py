@@ -332,7 +332,10 @@ class Lidar(LeafSystem):
             keep &= ranges >= cfg.min_range
             keep &= ranges <= cfg.max_range
         k = np.flatnonzero(keep)
-        points = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir).take(k, axis=0)
+        points = lookup.beam_dir.take(k, axis=0)  # the pixel's own ray where not smooth
+        rough = np.flatnonzero(~smooth.take(k))
+        if rough.size:
+            points[rough] = lookup.pixel_dir.take(k.take(rough), axis=0)
         points *= ranges.take(k)[:, None]
         points += lookup.origin
         return points

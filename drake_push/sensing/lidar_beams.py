@@ -233,9 +233,10 @@ def sample_beam_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation
     # columns of four pixels through the beam's 2 x 2 block. There 1/depth is interpolated
     # bilinearly (exact on planes, however oblique). A pixel without depth (0: inverse inf;
     # inf: inverse 0, excluded by level > 0 in the block and else making the second
-    # difference inf or NaN) is never smooth. Float32 throughout, like the depth images.
+    # difference inf or NaN) is never smooth. Float32 throughout, like the depth images. The
+    # inverse of the whole image costs less than that of the 16 pixels gathered per beam.
     with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = np.reciprocal(depth_flat.take(lookup.line_index))
+        inverse = np.reciprocal(depth_flat).take(lookup.line_index)
         curvature = inverse[:, :-2] + inverse[:, 2:]
         curvature -= inverse[:, 1:-1]
         curvature -= inverse[:, 1:-1]
