@@ -1,0 +1,133 @@
+"""Real-time factor of the plant and of the closed loop under other memory allocators.
+
+Drake's discrete hydroelastic step allocates and frees many small blocks (the SAP problem, its
+constraints and contact surfaces are rebuilt every step): under perf, glibc's malloc/free take
+about a quarter of the plant's time. The allocator is chosen when a process starts
+(LD_PRELOAD), so each run here is a child process; the baseline is the same child under glibc's
+malloc, and the runs alternate so machine noise hits all alike. Each child simulates
+`--sim-time` s of a system (default `tactile`) pushing `--object` towards (2, 2): first the
+plant alone, driven by the closed loop's recorded base command (as in bench_closed_loop.py),
+then the closed loop itself, and prints the wall and CPU times and a fingerprint of the final
+state, which must be the same to the bit under every allocator.
+
+    python benchmarks/bench_allocator.py [--object box] [--system tactile] [--sim-time 30]
+                                         [--repeats 3]
+
+Allocators looked for (Debian packages): libtcmalloc-minimal4 (gperftools' tcmalloc) and
+libjemalloc2; glibc with larger per-thread caches (GLIBC_TUNABLES) is a third candidate that
+needs no package. Wall times on a shared machine are noisy: compare the ratios (CPU time is the
+steadier of the two when other processes hold the cores).
+"""
+
+import argparse
+import glob
+import hashlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+LIBRARY_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64",
+                "/usr/lib", "/usr/local/lib")
+TUNABLES = "glibc.malloc.tcache_count=2000:glibc.malloc.tcache_max=65536"
+
+
+def find_library(pattern: str) -> str | None:
+    for directory in LIBRARY_DIRS:
+        found = sorted(glob.glob(os.path.join(directory, pattern)))
+        if found:
+            return found[0]
+    return None
+
+
+def variants() -> dict[str, dict[str, str]]:
+    """Allocator name -> environment additions of its child process."""
+    out = {"glibc": {}, "glibc tcache": {"GLIBC_TUNABLES": TUNABLES}}
+    for name, pattern in (("tcmalloc", "libtcmalloc_minimal.so.4"),
+                          ("jemalloc", "libjemalloc.so.2")):
+        path = find_library(pattern)
+        if path:
+            out[name] = {"LD_PRELOAD": path}
+    return out
+
+
+def child(object_name: str, system_name: str, sim_time: float) -> None:
+    """Runs in the child: prints one JSON line of times and the final-state fingerprints."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from bench_closed_loop import plant_alone, recorded_command
+    from drake_push.experiments.trial import configure
+    from drake_push.station.builder import build_system
+    from drake_push.station.config import load_system_config
+
+    config = configure(load_system_config(system_name), object_name, "mu1")
+    command = recorded_command(config, sim_time)
+    out = {}
+    for label, make in (("plant", lambda: plant_alone(config, command)),
+                        ("loop", lambda: Simulator(build_system(config, [2.0, 2.0]).diagram))):
+        simulator = make()
+        simulator.Initialize()
+        wall, cpu = time.perf_counter(), time.process_time()
+        simulator.AdvanceTo(sim_time)
+        out[label] = {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu}
+        discrete = simulator.get_context().get_discrete_state()
+        state = np.concatenate([discrete.get_vector(i).value()
+                                for i in range(discrete.num_groups())])
+        out[label]["state"] = hashlib.sha256(state.tobytes()).hexdigest()[:16]
+    print(json.dumps(out))
+
+
+def run_child(env_extra: dict, args) -> dict:
+    env = dict(os.environ, **env_extra)
+    done = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", "--object",
+                           args.object, "--system", args.system, "--sim-time",
+                           str(args.sim_time)], env=env, capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--object", default="box")
+    parser.add_argument("--system", default="tactile")
+    parser.add_argument("--sim-time", type=float, default=30.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(args.object, args.system, args.sim_time)
+        return
+    print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    found = variants()
+    runs = {name: [] for name in found}
+    for _ in range(args.repeats):
+        for name, env in found.items():  # alternate
+            runs[name].append(run_child(env, args))
+    fingerprints = {r["plant"]["state"] for rs in runs.values() for r in rs}
+    loop_prints = {r["loop"]["state"] for rs in runs.values() for r in rs}
+    base = {k: {m: statistics.median(r[k][m] for r in runs["glibc"]) for m in ("wall", "cpu")}
+            for k in ("plant", "loop")}
+    print(f"{args.system} pushing {args.object}, {args.sim_time:g} s simulated, median of "
+          f"{args.repeats} (RTF = simulated / wall time; ratio = time / glibc's)")
+    print(f"{'allocator':14s} {'plant RTF':>9s} {'ratio':>6s} {'cpu':>6s}   {'loop RTF':>8s} "
+          f"{'ratio':>6s} {'cpu':>6s}")
+    for name, rs in runs.items():
+        row = f"{name:14s}"
+        for k in ("plant", "loop"):
+            wall = statistics.median(r[k]["wall"] for r in rs)
+            cpu = statistics.median(r[k]["cpu"] for r in rs)
+            row += (f" {args.sim_time / wall:9.1f} {wall / base[k]['wall']:5.2f}x "
+                    f"{cpu / base[k]['cpu']:5.2f}x  ")
+        print(row)
+    same = len(fingerprints) == 1 and len(loop_prints) == 1
+    print(f"final states identical under every allocator: {'yes' if same else 'NO'}")
+    if not same:
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()
