@@ -5,12 +5,20 @@ SIM_TIME seconds while the base command is recorded at every plant step. The bas
 same plant driven by that recorded command through a C++ TrajectorySource: the same physics
 and contacts, no skin, no controller, no Python. Runs alternate and the median wall time of each
 is kept, so machine noise hits both alike. Prints both real-time factors and the cost of skin +
-controller + base as a fraction of the plant's time.
+controller + base as a fraction of the plant's time, by wall time and by the process's CPU time
+(the steadier of the two when other processes share the cores); "skin alone" is the CPU cost of
+the plant with only the skin attached (driven by the same command), over the plant alone. Goals (issue 17): closed-loop
+RTF >= 40 and skin + RPS + base <= 10 % of the plant.
+
+The memory allocator is the process's: run it as
+`LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python benchmarks/...` to see the
+loop under tcmalloc (benchmarks/bench_allocator.py compares allocators).
 
     python benchmarks/bench_closed_loop.py [--sim-time 60] [--repeats 3]
 """
 
 import argparse
+import os
 import statistics
 import time
 
@@ -24,7 +32,10 @@ from drake_push.station.builder import build_system
 from drake_push.station.config import SystemConfig
 from drake_push.experiments.trial import configure
 from drake_push.sim.objects import OBJECTS
+from drake_push.sensing.tactile import TactileSkin
 from drake_push.sim.world import add_world
+from drake_push.station.poses import add_base_pose
+from drake_push.station.timing import sensing_offset
 
 
 def recorded_command(config: SystemConfig, sim_time: float) -> PiecewisePolynomial:
@@ -54,12 +65,33 @@ def plant_alone(config: SystemConfig, command) -> Simulator:
     return Simulator(builder.Build())
 
 
+def plant_and_skin(config: SystemConfig, command) -> Simulator:
+    """The plant alone plus the tactile skin reading it (its outputs unused): the skin's own
+    cost, apart from the controller's and the base's."""
+    builder = DiagramBuilder()
+    world = add_world(builder, config.world)
+    source = builder.AddSystem(TrajectorySource(command))
+    builder.Connect(source.get_output_port(), world.plant.get_desired_state_input_port(world.base))
+    skin = builder.AddSystem(TactileSkin(world.bumper_geometries, world.object_geometries,
+                                         config.tactile, offset=sensing_offset(config)))
+    builder.Connect(world.plant.get_contact_results_output_port(),
+                    skin.get_contact_results_input_port())
+    builder.Connect(add_base_pose(builder, world).get_output_port(),
+                    skin.get_base_pose_input_port())
+    return Simulator(builder.Build())
+
+
 def wall_time(make, config, command, sim_time) -> float:
+    return timed(make, config, command, sim_time)[0]
+
+
+def timed(make, config, command, sim_time) -> tuple[float, float]:
+    """(wall, CPU) seconds of simulating `sim_time` s of the Diagram `make` builds."""
     simulator = make(config, command)
     simulator.Initialize()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(sim_time)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def main():
@@ -67,23 +99,31 @@ def main():
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
+    print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(f"{'object':16s} {'plant RTF':>10s} {'loop RTF':>10s} {'loop/plant':>11s} "
-          f"{'overhead':>9s}")
-    ratios, loops = [], []
+          f"{'overhead':>9s} {'CPU overhead':>13s} {'skin alone':>11s}")
+    ratios, cpu_ratios, loops = [], [], []
     for name in OBJECTS:
         config = configure(SystemConfig(), name, "mu1")
         command = recorded_command(config, args.sim_time)
-        plant_runs, loop_runs = [], []
+        plant_runs, loop_runs, skin_runs = [], [], []
         for _ in range(args.repeats):
-            plant_runs.append(wall_time(plant_alone, config, command, args.sim_time))
-            loop_runs.append(wall_time(closed_loop, config, command, args.sim_time))
-        plant, loop = statistics.median(plant_runs), statistics.median(loop_runs)
+            plant_runs.append(timed(plant_alone, config, command, args.sim_time))
+            loop_runs.append(timed(closed_loop, config, command, args.sim_time))
+            skin_runs.append(timed(plant_and_skin, config, command, args.sim_time))
+        skin_cpu = statistics.median(c for _, c in skin_runs)
+        plant, loop = (statistics.median(w for w, _ in runs) for runs in (plant_runs, loop_runs))
+        plant_cpu, loop_cpu = (statistics.median(c for _, c in runs)
+                               for runs in (plant_runs, loop_runs))
         ratios.append(loop / plant)
+        cpu_ratios.append(loop_cpu / plant_cpu)
         loops.append(args.sim_time / loop)
         print(f"{name:16s} {args.sim_time / plant:10.1f} {args.sim_time / loop:10.1f} "
-              f"{loop / plant:10.3f}x {100 * (loop / plant - 1):8.1f}%")
+              f"{loop / plant:10.3f}x {100 * (loop / plant - 1):8.1f}% "
+              f"{100 * (loop_cpu / plant_cpu - 1):12.1f}% {100 * (skin_cpu / plant_cpu - 1):10.1f}%")
     print(f"mean cost of skin + RPS + OmniBase: {100 * (np.mean(ratios) - 1):.1f}% of the "
-          f"plant's time (goal < 20%); mean closed-loop RTF {np.mean(loops):.1f}x (goal >= 20x)")
+          f"plant's wall time, {100 * (np.mean(cpu_ratios) - 1):.1f}% of its CPU time (goal "
+          f"<= 10%); mean closed-loop RTF {np.mean(loops):.1f}x (goal >= 40x)")
 
 
 if __name__ == "__main__":
