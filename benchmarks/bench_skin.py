@@ -6,8 +6,8 @@ are copied at every skin sample (0.1 s) of the first `--sim-time` seconds that h
 contact. For each, the reference (a Python loop over the vertices and faces, as before issue 17)
 and the current `bumper_patch` must give the same ContactPatch to the bit; then both are timed on
 all the contacts, alternating, median of `--repeats`. Also printed: the rest of a skin sample
-(`binned_forces` + `filter_and_classify`) and the plant's wall time per 0.1 s of the same push,
-for scale. Wall times on a shared machine are noisy: compare the ratio.
+(`binned_forces` + `filter_and_classify`) and the closed loop's wall time per 0.1 s of the same
+push, for scale. Wall times on a shared machine are noisy: compare the ratio.
 
     python benchmarks/bench_skin.py [--sim-time 20] [--repeats 5]
 """
@@ -68,8 +68,8 @@ def reference_bumper_patch(contact_results, bumper_ids, object_ids, base_pose) -
 
 
 def captured_contacts(object_name: str, sim_time: float):
-    """(contact results, base pose) at each skin sample with a bumper contact, and the wall
-    time (s) of the simulation per 0.1 s simulated, and the skin."""
+    """(contact results, base pose) at each skin sample with a bumper contact, the closed loop's
+    wall time (s) per 0.1 s simulated, and the skin."""
     system = build_system(configure(SystemConfig(), object_name, "mu1"), [2.0, 2.0])
     skin = system.skin
     simulator = Simulator(system.diagram)
@@ -98,7 +98,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     print(f"{'object':16s} {'contacts':>8s} {'reference':>10s} {'current':>10s} {'ratio':>7s} "
-          f"{'rest':>8s} {'plant/0.1s':>10s}  (per skin sample)")
+          f"{'rest':>8s} {'loop/0.1s':>10s}  (per skin sample)")
     for name in OBJECTS:
         captures, plant, skin = captured_contacts(name, args.sim_time)
         for results, pose in captures:
