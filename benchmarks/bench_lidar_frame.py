@@ -5,8 +5,8 @@ Scene: the paper box 0.15 m ahead of the bumper (as in bench_sensors.py). The re
 frame are taken once; the reference (`reference_scan`: the sampling and point assembly as they
 were) and the current `Lidar.scan` path must give the same returns to the bit, and are then
 timed alternately on those renders, median of `--frames` calls. The renders are timed on their
-own; their cost grows with the pixel count (about 0.2 ms per render plus ~15 ns per pixel with
-llvmpipe on this machine), which the emulation's resolution fixes. Wall times on a shared
+own, and one render from the first camera's pose at other image sizes shows how their cost grows
+with the pixel count, which the emulation's resolution fixes. Wall times on a shared
 machine are noisy: compare the ratio.
 
     python benchmarks/bench_lidar_frame.py [--frames 300]
@@ -18,6 +18,8 @@ import statistics
 import time
 
 import numpy as np
+from pydrake.geometry import ClippingRange, DepthRange, DepthRenderCamera, RenderCameraCore
+from pydrake.systems.sensors import CameraInfo
 
 from bench_sensors import build
 from drake_push.sensing.lidar_beams import SMOOTH_TOLERANCE, to_point_cloud
@@ -121,6 +123,17 @@ def main() -> None:
     print(f"returns from renders, current   {cur:7.3f} ms  {cur / ref:5.2f}x the reference")
     print(f"whole frame (renders + returns + PointCloud), current {frame:7.3f} ms")
     print("same returns to the bit: yes")
+    camera, X_PC = lidar._depth_cameras[0], lidar._X_PC[0]
+    for width, height in ((16, 16), (155, 171), (310, 342), (620, 342)):
+        sized = DepthRenderCamera(
+            RenderCameraCore(camera.core().renderer_name(),
+                             CameraInfo(width, height, 200.0, 200.0, width / 2, height / 2),
+                             ClippingRange(0.01, 35.1), camera.core().sensor_pose_in_camera_body()),
+            camera.depth_range())
+        ms = median_ms(lambda: query_object.RenderDepthImage(sized, lidar._parent_frame_id, X_PC),
+                       args.frames)
+        label = f"one render, {width}x{height} ({width * height} px)"
+        print(f"{label:<31s} {ms:7.3f} ms")
 
 
 if __name__ == "__main__":
