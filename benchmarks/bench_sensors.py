@@ -19,8 +19,8 @@ i.e. the physics of one sensor period. Rows:
     then `--parallel` processes run `tactile_record` at once (as a campaign's process pool
     does), giving the machine's throughput and the projected time of the paper's campaign.
 Scene for the per-frame rows: the paper box 0.15 m ahead of the bumper, the robot driving at
-0.05 m/s. Goals: LiDAR <= 3 ms and RGB-D <= 5 ms per frame; the paper's data collection (192
-trials of ~110 s simulated) within 40 min on 2 cores. Rendering is CPU-only here (Mesa llvmpipe
+0.05 m/s. Goals: LiDAR <= 1.5 ms (issue 17; 3 ms before) and RGB-D <= 5 ms per frame; the
+paper's data collection (192 trials of ~110 s simulated) within 40 min on 2 cores. Rendering is CPU-only here (Mesa llvmpipe
 through EGL). Wall times on a shared machine are noisy: the load average is printed first.
 """
 
