@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 VPY = $(VENV)/bin/python
 PIP = $(VPY) -m pip
-APT_PACKAGES = libegl1 libegl-mesa0 libusb-1.0-0
+APT_PACKAGES = libegl1 libegl-mesa0 libusb-1.0-0 libtcmalloc-minimal4
 # The slow tests also open a Meshcat replay in a real (headless) browser.
 FULL_APT_PACKAGES = chromium
 export MPLBACKEND = Agg

@@ -25,11 +25,13 @@ from drake_push.experiments.campaign import (
     summary_markdown,
 )
 from drake_push.experiments.executors import (
+    ALLOCATOR_VARIABLE,
     ProcessExecutor,
     RayExecutor,
     SerialExecutor,
     run_spec,
     run_spec_safely,
+    worker_allocator,
 )
 from drake_push.experiments.paper import (
     NT_TARGETS,
@@ -319,6 +321,30 @@ def _crash_on_seed_7(spec):
     if spec.seed == 7:
         os.kill(os.getpid(), signal.SIGKILL)
     return run_spec_safely(spec)
+
+
+def _runs_on_tcmalloc(spec):
+    """Whether this worker process has tcmalloc mapped."""
+    return "tcmalloc" in Path("/proc/self/maps").read_text()
+
+
+def test_workers_run_on_tcmalloc_unless_told_otherwise(monkeypatch):
+    """make setup installs Debian's libtcmalloc-minimal4; the pool preloads it into its workers
+    (the parent process is untouched) unless DRAKE_PUSH_ALLOCATOR=system or LD_PRELOAD is set."""
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
+    monkeypatch.delenv(ALLOCATOR_VARIABLE, raising=False)
+    assert worker_allocator() is not None, "libtcmalloc-minimal4 is missing: run make setup"
+    for choice, expected in ((None, True), ("system", False), ("tcmalloc", True)):
+        if choice is not None:
+            monkeypatch.setenv(ALLOCATOR_VARIABLE, choice)
+        results = []
+        ProcessExecutor(workers=1, function=_runs_on_tcmalloc).run(
+            [fast_spec()], lambda spec, result: results.append(result))
+        assert results == [expected], choice
+        assert "LD_PRELOAD" not in os.environ
+    monkeypatch.setenv(ALLOCATOR_VARIABLE, "jemalloc")
+    with pytest.raises(ValueError, match="DRAKE_PUSH_ALLOCATOR must be one of"):
+        worker_allocator()
 
 
 def test_a_trial_that_kills_its_worker_is_recorded_and_the_others_finish(tmp_path):
