@@ -98,7 +98,7 @@ def test_two_rounds_end_to_end_and_resumed(tmp_path, capsys):
     assert "| 1 | shipped | paper-train-1 | 1 |" in out
     log = json.loads((tmp_path / "dagger" / "dagger.json").read_text())
     first, second = log["rounds"]
-    assert second["driver"].endswith("round_1/model")
+    assert second["driver"] == "round_1/model"
     assert second["windows"]["train"] > first["windows"]["train"] > 0
     assert first["windows"]["val"] == second["windows"]["val"] > 0
     assert first["in_loop"]["paper-train-1"]["trials"] == 1

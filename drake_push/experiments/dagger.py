@@ -160,6 +160,16 @@ def round_specs(plan: DaggerPlan, campaign: RoundCampaign, folder: Path, driver)
     return with_overrides(specs, overrides)
 
 
+def _driver_name(driver, out: Path) -> str:
+    """'shipped', a model folder relative to `out` (round_1/model) or the folder as given."""
+    if driver is None:
+        return "shipped"
+    try:
+        return str(Path(driver).resolve().relative_to(out.resolve()))
+    except ValueError:
+        return str(driver)
+
+
 def _percent(value) -> str:
     return "–" if not math.isfinite(value) else f"{100 * value:.1f} %"
 
@@ -211,7 +221,7 @@ def run_dagger(plan: DaggerPlan, out, executor_factory, progress: bool = True) -
 
     for number in range(1, plan.rounds + 1):
         folder = out / f"round_{number}"
-        result = RoundResult(round=number, driver="shipped" if driver is None else str(driver))
+        result = RoundResult(round=number, driver=_driver_name(driver, out))
         results.append(result)
         for campaign in plan.campaigns:
             target = folder / campaign.name
