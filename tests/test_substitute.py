@@ -2,6 +2,7 @@
 logged as truth."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,6 +65,22 @@ def test_missing_model_is_a_clear_error(tmp_path):
     config.cpm.model_dir = str(tmp_path / "nowhere")
     with pytest.raises(ValueError, match="no trained CPM in cpm.model_dir"):
         build_system(config, [2.0, 2.0])
+
+
+def test_a_shipped_model_is_found_by_its_name(tmp_path, monkeypatch):
+    """cpm.model_dir names a folder, or else a model shipped in models/; a folder of that name
+    in the working directory wins."""
+    from drake_push.resources import data_dir
+    from drake_push.station.config import CpmConfig
+
+    monkeypatch.chdir(tmp_path)
+    assert CpmConfig(model_dir="cpm").resolved_model_dir() == data_dir("models") / "cpm"
+    assert CpmConfig().resolved_model_dir() == data_dir("models") / "cpm"
+    (tmp_path / "cpm").mkdir()
+    (tmp_path / "cpm" / "model.json").write_text("{}")
+    assert CpmConfig(model_dir="cpm").resolved_model_dir() == Path("cpm")
+    with pytest.raises(ValueError, match="no trained CPM in cpm.model_dir 'no_such_model'"):
+        CpmConfig(model_dir="no_such_model").resolved_model_dir()
 
 
 def test_shipped_model_is_the_default_and_matches_the_lidar_descriptor():

@@ -40,8 +40,8 @@ class CpmConfig:
     """The Contact Perception Module of a substitute system."""
 
     model_dir: str = ""
-    """Folder of a trained CPM (`drake-push train`); empty selects the model shipped with
-    drake-push."""
+    """Folder of a trained CPM (`drake-push train`), or the name of a model shipped in
+    drake-push's models/ (e.g. "cpm_dagger"); empty selects the default shipped model, "cpm"."""
     warmup: str = "none"
     """Output before 20 descriptors exist: one of `WARMUPS` (see the CPM system)."""
     estimator: str = "learned"
@@ -58,8 +58,13 @@ class CpmConfig:
             self.geometric.validate()
 
     def resolved_model_dir(self) -> Path:
-        """The model folder to load, checked to exist."""
+        """The model folder to load, checked to exist: `model_dir` as a path, else a shipped
+        model of that name."""
         path = Path(self.model_dir).expanduser() if self.model_dir else data_dir("models") / "cpm"
+        shipped = data_dir("models") / self.model_dir
+        is_name = bool(self.model_dir) and Path(self.model_dir).name == self.model_dir
+        if is_name and not (path / "model.json").is_file() and (shipped / "model.json").is_file():
+            path = shipped
         if not (path / "model.json").is_file():
             where = f"cpm.model_dir {str(path)!r}" if self.model_dir else \
                 f"the shipped model folder {str(path)!r}"
