@@ -1,10 +1,13 @@
-# The LiDAR robot that delivers the object: the shipped CPM drives as in systems/lidar.yaml, but
+# The LiDAR robot that delivers the object. Its CPM is models/cpm_dagger, the paper's CPM trained
+# again on the robot's own pushes (two DAgger rounds of `drake-push dagger`, models/README.md);
 # the RPS stops on the estimate only when it is 2.5 cm inside the paper's 5 cm (rps.stop.margin)
 # or, inside 5 cm, once the estimate has passed its closest approach (rps.stop.closest_approach).
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a
 # lateral error e of the estimate (docs/index.md, "Delivering the object").
-description: "LiDAR -> descriptor -> CPM -> RPS stopping 2.5 cm inside the target or at its closest approach"
+description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS stopping 2.5 cm inside the target or at its closest approach"
 contact_source: lidar
+cpm:
+  model_dir: cpm_dagger
 rps:
   stop:
     margin: 0.025

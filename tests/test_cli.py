@@ -56,23 +56,26 @@ def test_unknown_yaml_key_from_the_cli(tmp_path):
     assert "Traceback" not in process.stderr
 
 
-def test_demo_runs_skin_and_lidar_cpm_and_writes_replays_plot_and_summary(tmp_path, capsys):
+def test_demo_runs_skin_lidar_cpm_and_delivery_and_writes_replays_plot_and_summary(tmp_path,
+                                                                                   capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--max-time", "4"]) == 0
     printed = capsys.readouterr().out
     assert "wrote" in printed
     table = printed[printed.index("run "):].splitlines()
     assert table[2].startswith("skin ") and table[3].startswith("lidar_cpm ")
+    assert table[4].startswith("delivery ")
     summary = strict_loads((out / "summary.json").read_text())
-    assert set(summary) == {"skin", "lidar_cpm"}
+    assert set(summary) == {"skin", "lidar_cpm", "delivery"}
     assert summary["skin"]["system"] == "tactile" and summary["lidar_cpm"]["system"] == "lidar"
+    assert summary["delivery"]["system"] == "lidar_delivery"
     for run in summary.values():
         assert run["sim_time"] == pytest.approx(4.0)
     # the skin has no estimate; the CPM's is compared with the logged skin
     assert summary["skin"]["l_rmse"] is None
     assert 0.0 <= summary["lidar_cpm"]["presence_accuracy"] <= 1.0
     assert (out / "demo.png").read_bytes()[:4] == b"\x89PNG"
-    for label in ("skin", "lidar_cpm"):
+    for label in ("skin", "lidar_cpm", "delivery"):
         assert "meshcat" in (out / f"replay_{label}.html").read_text().lower()
 
 

@@ -164,10 +164,14 @@ def test_conditions_name_the_estimator_and_stop_variants():
     assert condition_name("lidar_delivery", "NT") == "LiDAR delivery NT"   # a shipped system
 
 
-def test_the_delivery_system_differs_from_lidar_only_in_its_stop():
+def test_the_delivery_system_differs_from_lidar_in_its_stop_and_its_model():
+    from drake_push.resources import data_dir
     from drake_push.station.config import load_system_config  # noqa: I001
 
     delivery, lidar = load_system_config("lidar_delivery"), load_system_config("lidar")
     assert delivery.rps.stop == StopRule(margin=0.025, closest_approach=True)
     assert dataclasses.replace(delivery.rps, stop=StopRule()) == lidar.rps
-    assert delivery.cpm == lidar.cpm and delivery.contact_source == lidar.contact_source
+    # the CPM trained on its own pushes (models/cpm_dagger), shipped beside the paper's models/cpm
+    assert delivery.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger"
+    assert dataclasses.replace(delivery.cpm, model_dir="") == lidar.cpm
+    assert delivery.contact_source == lidar.contact_source

@@ -73,8 +73,9 @@ def _cmd_run(args) -> int:
     return 0
 
 
-DEMO_SYSTEMS = {"skin": "tactile", "lidar_cpm": "lidar"}
-"""The demo's runs: label -> shipped system (the skin drives, then the LiDAR CPM drives)."""
+DEMO_SYSTEMS = {"skin": "tactile", "lidar_cpm": "lidar", "delivery": "lidar_delivery"}
+"""The demo's runs: label -> shipped system (the skin drives; the paper's LiDAR CPM drives; the
+LiDAR CPM trained on its own pushes drives with the delivery stop)."""
 
 
 def comparison_table(summaries: dict) -> str:
