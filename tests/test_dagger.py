@@ -10,8 +10,10 @@ from drake_push.experiments.campaign import run_campaign
 from drake_push.experiments.dagger import (
     DaggerPlan,
     RoundCampaign,
+    RoundResult,
     in_loop_figures,
     round_specs,
+    rounds_markdown,
 )
 from drake_push.experiments.executors import make_executor
 from drake_push.experiments.paper import preset_specs
@@ -39,6 +41,18 @@ def test_in_loop_figures_by_hand():
     assert fig["l_rmse_m"] == pytest.approx(math.sqrt((0.03 ** 2 + 0.04 ** 2) / 2))
     assert fig["l_rmse_centre_m"] == pytest.approx(math.sqrt((0.02 ** 2 + 0.05 ** 2) / 2))
     assert fig["type_accuracy"] == pytest.approx((0.9 + 0.9 + 0.6) / 3)
+
+
+def test_rounds_table_by_hand():
+    """One row per round and campaign; missing figures (a model without validation metrics, a
+    campaign without CPM estimates) read "–"."""
+    figures = in_loop_figures([summary(True, True, 0.04, 0.03), summary(False, True, 0.06, 0.05)])
+    table = rounds_markdown([RoundResult(1, "shipped", {"paper-train-2": figures},
+                                         {"train": 1000, "val": 10},
+                                         {"cle_rmse_m": 0.0412, "cte_accuracy": None})])
+    row = table.splitlines()[2]
+    assert row == ("| 1 | shipped | paper-train-2 | 2 | 50.0 % | 100.0 % | 100.0 % | 4.12 | – "
+                   "| 90.0 % | 1000 | 4.12 | – |")
 
 
 @pytest.mark.parametrize("text, message", [

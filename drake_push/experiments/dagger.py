@@ -171,11 +171,11 @@ def _driver_name(driver, out: Path) -> str:
 
 
 def _percent(value) -> str:
-    return "–" if not math.isfinite(value) else f"{100 * value:.1f} %"
+    return "–" if value is None or not math.isfinite(value) else f"{100 * value:.1f} %"
 
 
 def _cm(value) -> str:
-    return "–" if not math.isfinite(value) else f"{100 * value:.2f}"
+    return "–" if value is None or not math.isfinite(value) else f"{100 * value:.2f}"
 
 
 def rounds_markdown(results) -> str:
