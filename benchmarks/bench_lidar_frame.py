@@ -15,13 +15,12 @@ machine are noisy: compare the ratio.
 import argparse
 import os
 import statistics
-import time
 
 import numpy as np
-from pydrake.geometry import ClippingRange, DepthRange, DepthRenderCamera, RenderCameraCore
+from pydrake.geometry import ClippingRange, DepthRenderCamera, RenderCameraCore
 from pydrake.systems.sensors import CameraInfo
 
-from bench_sensors import build
+from bench_sensors import build, median_ms
 from drake_push.sensing.lidar_beams import SMOOTH_TOLERANCE, to_point_cloud
 
 
@@ -81,16 +80,6 @@ def current_scan(lidar, depths, rng):
         return lidar.scan(None, rng)
     finally:
         lidar.render_depths = render
-
-
-def median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
 
 
 def main() -> None:

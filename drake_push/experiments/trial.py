@@ -39,7 +39,8 @@ from drake_push.station.builder import PushingSystem, build_system
 from drake_push.station.config import SystemConfig
 
 SERIES_PORTS = {"base_pose": "base_pose", "object_pose": "object_pose",
-                "contact": "true_contact", "contact_centre": "contact_centre", "taxels": "taxels", "normal_force": "normal_force",
+                "contact": "true_contact", "contact_centre": "contact_centre", "taxels": "taxels",
+                "normal_force": "normal_force",
                 "twist": "twist", "rps_mode": "rps_mode", "contact_distance": "contact_distance",
                 "lidar_descriptor": "lidar_descriptor", "rgbd_descriptor": "rgbd_descriptor",
                 "estimated_contact": "estimated_contact",

@@ -138,6 +138,12 @@ def binned_forces(patch: ContactPatch, bin_size: float = 0.05) -> np.ndarray:
     return patch.force @ share
 
 
+def bin_centres(count: int) -> np.ndarray:
+    """Centres (m, in R, right −y to left +y) of `count` equal bins spanning the bumper."""
+    size = 2 * BUMPER_HALF_WIDTH / count
+    return -BUMPER_HALF_WIDTH + size * (np.arange(count) + 0.5)
+
+
 def classify_profile(density: np.ndarray, threshold,
                      point_width: float = 0.05) -> tuple[ContactType, float]:
     """The paper's 5 cm rule on a force profile: (type, l) of the region where `density` (N/m,
@@ -154,8 +160,7 @@ def classify_profile(density: np.ndarray, threshold,
     active = np.flatnonzero(excess >= 0)
     if active.size == 0:
         return ContactType.NONE, 0.0
-    size = 2 * BUMPER_HALF_WIDTH / len(density)
-    centres = -BUMPER_HALF_WIDTH + size * (np.arange(len(density)) + 0.5)
+    centres = bin_centres(len(density))
 
     def boundary(inside: int, outside: int) -> float:
         if outside < 0 or outside >= len(density):
@@ -175,18 +180,17 @@ def force_weighted_centre(profile: np.ndarray, touched: np.ndarray) -> float:
     right −y to left +y) of the touched bins of a filtered `profile` (N/m, equal bins spanning
     the bumper), Σ y_b p_b / Σ p_b over the bins where `touched`; NaN where none is touched.
 
-    For a point contact it is the label's l; for a line it moves with the pressure instead of
-    jumping with the region's extreme boundaries, so it does not flicker when a box face rocks
-    on the compliant bumper (models/README.md, "The training target")."""
+    For a point contact it is the label's l. For a line it moves with the pressure rather than
+    with the region's extreme boundaries, so where a box face rocks on the compliant bumper it
+    swings from end to end: measured, it flickers as much as the label (models/README.md, "The
+    training target")."""
     profile = np.asarray(profile, dtype=float)
     touched = np.asarray(touched, dtype=bool)
     weights = np.where(touched, profile, 0.0)
     total = weights.sum()
     if not touched.any() or not total > 0:
         return math.nan
-    size = 2 * BUMPER_HALF_WIDTH / len(profile)
-    centres = -BUMPER_HALF_WIDTH + size * (np.arange(len(profile)) + 0.5)
-    return float(np.dot(weights, centres) / total)
+    return float(np.dot(weights, bin_centres(len(profile))) / total)
 
 
 def filter_and_classify(config: TactileSkinConfig, profile: np.ndarray, touched: np.ndarray,
@@ -356,9 +360,8 @@ class TactileSkin(LeafSystem):
             bin_forces / config.profile_resolution)
         discrete_state.set_value(self._profile_state, profile)
         discrete_state.set_value(self._touched_state, touched.astype(float))
-        discrete_state.set_value(self._centre_state,
-                                 [force_weighted_centre(profile, touched)
-                                  if kind != ContactType.NONE else math.nan])
+        # NaN exactly where the label has no contact: both read the same touched bins
+        discrete_state.set_value(self._centre_state, [force_weighted_centre(profile, touched)])
         discrete_state.set_value(self._contact_state, [float(kind), l])
         discrete_state.set_value(self._taxel_state, forces)
         discrete_state.set_value(self._active_state,
