@@ -140,7 +140,7 @@ def in_loop_figures(summaries) -> dict:
             "true_7_5cm": share([bool(s.min_distance <= 0.075) for s in done]),
             "paper": share([bool(s.success_estimated) for s in done]),
             "l_rmse_m": rms([s.l_rmse for s in done]),
-            "l_rmse_centre_m": rms([getattr(s, "l_rmse_centre", math.nan) for s in done]),
+            "l_rmse_centre_m": rms([s.l_rmse_centre for s in done]),
             "type_accuracy": share([s.type_accuracy for s in done
                                     if math.isfinite(s.type_accuracy)])}
 
@@ -202,7 +202,7 @@ def run_dagger(plan: DaggerPlan, out, executor_factory, progress: bool = True) -
     OUT/dagger.json and OUT/dagger.md after every step, so a crash loses at most the step it
     was in."""
     # lazy: checkpoint and training import torch (≈ 1 s); the CLI's parser imports this module
-    from drake_push.perception.checkpoint import load_cpm  # noqa: E402 (torch, see above)
+    from drake_push.perception.checkpoint import read_sidecar  # noqa: E402 (torch, see above)
     from drake_push.perception.training import TrainingConfig, train_from_dataset  # torch
 
     plan.validate()
@@ -242,7 +242,7 @@ def run_dagger(plan: DaggerPlan, out, executor_factory, progress: bool = True) -
         if not (model_dir / "model.json").is_file():
             train_from_dataset(windows, model_dir, "lidar", training)
         result.wall_time_s["dataset + train"] = round(time.perf_counter() - start, 1)
-        metadata = load_cpm(model_dir).metadata
+        metadata = read_sidecar(model_dir)  # model.json: counts and metrics, no weights
         counts = metadata.get("data", {}).get("counts", {})
         result.windows = {split: counts.get(split, {}).get("windows") for split in ("train",
                                                                                     "val")}
