@@ -249,3 +249,16 @@ def test_a_family_folder_without_evaluation_json_names_its_split(tmp_path):
                                                            "family-novel")
     assert success_table_rows([evaluation])[1] == [
         ["contact sensor family novel", "1/1", "1/1 = 100.00 %"]]
+
+
+def test_a_model_folder_named_model_is_named_with_its_parent(tmp_path):
+    rounds = {}
+    for round_name, digest in (("round_1", "dd" * 32), ("round_2", "ee" * 32)):
+        folder = tmp_path / round_name
+        add(TrialStore(folder), "box", "mu1", (1.0, 0.0))
+        write_info(folder, "LiDAR TT", "paper-tt", f"runs/dagger/{round_name}/model", digest)
+        rounds[round_name] = folder
+    evaluations = load_evaluations(rounds.values())
+    assert [e.model for e in evaluations] == ["round_1/model", "round_2/model"]
+    assert sorted(e.condition for e in evaluations) == ["LiDAR TT (round_1/model)",
+                                                       "LiDAR TT (round_2/model)"]

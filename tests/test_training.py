@@ -15,7 +15,8 @@ from drake_push.experiments.executors import error_result
 from drake_push.experiments.spec import TrialSpec
 from drake_push.experiments.store import TrialStore
 from drake_push.experiments.summary import TrialResult
-from drake_push.perception.models import scale_windows
+from drake_push.perception.background_fit import BackgroundFit
+from drake_push.perception.models import ContactTypeEstimator, scale_windows
 from drake_push.perception.cpm_metrics import (
     cle_errors_by_flicker,
     cle_errors_by_group,
@@ -108,6 +109,30 @@ def test_training_is_bit_for_bit_deterministic_and_restores_torch(data):
     assert runs[0].metrics == runs[1].metrics
 
 
+def test_the_cte_fitted_in_a_second_process_is_the_one_fitted_here(data):
+    """network_processes=2 with 2 threads fits each network with 1 thread, the CTE in a spawned
+    process: the weights and losses are bit for bit those of one process with 1 thread."""
+    here = train_cpm(*data, _config(epochs=3, num_threads=1))
+    beside = train_cpm(*data, _config(epochs=3, num_threads=2, network_processes=2))
+    assert here.model.metadata["training"]["network_processes"] == 1
+    assert beside.model.metadata["training"]["network_processes"] == 2
+    for net in ("cle", "cte"):
+        sa, sb = (getattr(r.model, net).state_dict() for r in (here, beside))
+        assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert here.cte_history.to_dict() == beside.cte_history.to_dict()
+    assert here.cle_history.to_dict() == beside.cle_history.to_dict()
+    assert not beside.model.cte.training  # loaded back in eval mode
+
+
+def test_an_error_in_the_second_process_is_raised_here(data):
+    X = torch.from_numpy(data[0])
+    bad_types = torch.full((len(X),), 7)  # 3 classes: out of range in the child's loss
+    background = BackgroundFit(ContactTypeEstimator(12, 8, 1), torch.nn.CrossEntropyLoss(),
+                               X, bad_types, X, bad_types, _config(epochs=1), "CTE")
+    with pytest.raises(Exception, match="Target 7 is out of bounds"):
+        background.result()
+
+
 def test_the_kept_weights_are_those_of_the_lowest_validation_loss(data):
     result = train_cpm(*data, _config(epochs=6, batch_size=64, lr=3e-2))
     model = result.model
@@ -191,6 +216,8 @@ def test_bad_inputs_are_named(data):
         train_cpm(X, l, kind, Xv, lv, kv, _config(epochs=0))
     with pytest.raises(ValueError, match="cle_windows must be one of"):
         train_cpm(X, l, kind, Xv, lv, kv, _config(cle_windows="some"))
+    with pytest.raises(ValueError, match="network_processes must be 1 or 2, got 3"):
+        train_cpm(X, l, kind, Xv, lv, kv, _config(network_processes=3))
 
 
 def _series(windows, labels, kinds):
@@ -213,14 +240,14 @@ def _dataset(folder):
     return out
 
 
-def test_train_command_writes_the_model_folder(tmp_path, capsys):
+def test_train_command_writes_the_model_folder(tmp_path, capfd):
     data_file = _dataset(tmp_path)
     out = tmp_path / "model"
     # a folder holding exactly one .npz is accepted for --data
     code = main(["train", "--data", str(data_file.parent), "--out", str(out), "--epochs", "2",
                  "--seed", "3", "--batch-size", "8"])
     assert code == 0
-    captured = capsys.readouterr()
+    captured = capfd.readouterr()  # the CTE's bar is written by its own process, to fd 2
     assert "CLE RMSE" in captured.out and "CTE accuracy" in captured.out
     assert "training CLE" in captured.err and "training CTE" in captured.err  # tqdm bars
     assert sorted(p.name for p in out.iterdir()) == ["cle.pt", "cte.pt", "model.json",

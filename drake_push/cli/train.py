@@ -18,7 +18,7 @@ from drake_push.station.config import load_system_config
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
 # (≈ 1 s); tests/test_training.py checks that they agree.
 DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 2,
-            "epoch_subsample": 3,
+            "network_processes": 2, "epoch_subsample": 3,
             "cle_windows": "contact", "uncertainty": "none", "ensemble_size": 5,
             "ensemble_member": "plain", "patience": 0, "sigma_floor": 0.0}
 
@@ -60,6 +60,11 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
                        help="torch threads; a run is reproducible for a fixed count, 0 leaves "
                             f"torch's default (default: {defaults.num_threads})")
+    parser.add_argument("--network-processes", type=int, choices=(1, 2),
+                       default=defaults.network_processes,
+                       help="2: with 2 or more threads, the CTE trains in a second process "
+                            "beside the CLE, each with half the threads; 1: one after the other "
+                            f"(default: {defaults.network_processes})")
     parser.add_argument("--subsample", type=positive_int, default=defaults.epoch_subsample,
                        help="k: each epoch fits every k-th training window, the offset "
                             "rotating by epoch; 1 fits all of them every epoch (default: "
@@ -94,6 +99,7 @@ def training_config(args):
 
     return TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
                           lr=args.lr, num_threads=args.threads,
+                          network_processes=args.network_processes,
                           epoch_subsample=args.subsample, cle_windows=args.cle_windows,
                           uncertainty=args.uncertainty, ensemble_size=args.ensemble_size,
                           ensemble_member=args.ensemble_member, patience=args.patience,

@@ -8,6 +8,7 @@ Runs are bit-for-bit reproducible for a seed and a thread count: batches are shu
 training (`enter_torch` / `exit_torch`, which restore the settings).
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -41,6 +42,11 @@ class TrainingConfig:
     num_threads: int = 2
     """torch intra-op threads while training; runs are reproducible for a fixed thread count
     (0 leaves torch's setting)."""
+    network_processes: int = 2
+    """2: with num_threads >= 2, the CTE is fitted in a second process while the CLE is fitted
+    in this one, each with num_threads // 2 threads (`background_fit`; about twice as fast on
+    two cores, models/README.md "Training cost"); 1, or fewer than 2 threads: one after the
+    other, in this process, with num_threads threads."""
     hidden_size: int = 32
     num_layers: int = 2
     cle_windows: str = "contact"
@@ -74,6 +80,9 @@ class TrainingConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"TrainingConfig.{name} must be a positive integer, got "
                                  f"{value!r}")
+        if self.network_processes not in (1, 2) or isinstance(self.network_processes, bool):
+            raise ValueError(f"TrainingConfig.network_processes must be 1 or 2, got "
+                             f"{self.network_processes!r}")
         for name in ("seed", "num_threads", "patience"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -107,6 +116,15 @@ class TrainingConfig:
             raise ValueError(f"TrainingConfig.nll_beta must be a number in [0, 1], got "
                              f"{beta!r}")
         return self
+
+
+def per_network_config(config: TrainingConfig) -> "TrainingConfig | None":
+    """The config of each of the two processes that fit the CLE and the CTE side by side
+    (`TrainingConfig.network_processes`): num_threads // 2 threads; None when they are fitted
+    one after the other in this process."""
+    if config.network_processes < 2 or config.num_threads < 2:
+        return None
+    return dataclasses.replace(config, num_threads=config.num_threads // 2)
 
 
 @dataclass
@@ -159,12 +177,12 @@ def _mean_loss(net, loss_fn, X, y, batch_size: int = 4096) -> float:
 
 
 def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config: TrainingConfig,
-                name: str, val_loss_fn=None) -> NetworkHistory:
+                name: str, val_loss_fn=None, bar_position: int = 0) -> NetworkHistory:
     """Adam over shuffled mini-batches for `config.epochs` (fewer when `config.patience`
     epochs pass without a lower validation loss); loads into `net` the state of the epoch with
     the lowest validation loss (the first such epoch on ties). Tensors are float32 scaled
     inputs and the targets `loss_fn` expects. `val_loss_fn` (default `loss_fn`) is the
-    validation loss that selects the epoch."""
+    validation loss that selects the epoch; `bar_position` the line of its progress bar."""
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     rng = np.random.default_rng(config.seed)
     history = NetworkHistory()
@@ -175,7 +193,8 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
     if config.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.epochs, desc=f"training {name}", unit="epoch", leave=True)
+        bar = tqdm(total=config.epochs, desc=f"training {name}", unit="epoch", leave=True,
+                   position=bar_position)
     try:
         for epoch in range(config.epochs):
             net.train()

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_push.perception.background_fit import BackgroundFit
 from drake_push.perception.calibration import calibration_report, evaluate_calibration
 from drake_push.perception.checkpoint import save_cpm, sha256_file
 from drake_push.perception.dataset import load_dataset
@@ -43,6 +44,7 @@ from drake_push.perception.fitting import (  # noqa: F401  (CLE_WINDOWS, fit_net
     exit_torch,
     fit_network,
     history_from_dict,
+    per_network_config,
 )
 from drake_push.perception.models import (
     CLASS_NAMES,
@@ -134,27 +136,37 @@ def train_cpm(X_train, l_train, type_train, X_val, l_val, type_val,
                          "these training windows; its CTE was trained on other data")
 
     start = time.perf_counter()
-    saved = enter_torch(config)
+    per_network = per_network_config(config) if cte_from is None else None
+    saved = enter_torch(per_network or config)
+    background = None
     try:
-        fit = train_cle(config, S, xs_train[torch.from_numpy(train_mask)], ls_train,
-                        xs_val[torch.from_numpy(val_mask)], ls_val)
         if cte_from is None:
             torch.manual_seed(config.seed)
             cte = ContactTypeEstimator(S, config.hidden_size, config.num_layers)
-            cte_history = fit_network(cte, nn.CrossEntropyLoss(), xs_train,
-                                      torch.from_numpy(type_train), xs_val,
-                                      torch.from_numpy(type_val), config, "CTE")
+            cte_args = (cte, nn.CrossEntropyLoss(), xs_train, torch.from_numpy(type_train),
+                        xs_val, torch.from_numpy(type_val), per_network or config, "CTE")
+            if per_network is not None:
+                background = BackgroundFit(*cte_args)
+        fit = train_cle(per_network or config, S, xs_train[torch.from_numpy(train_mask)],
+                        ls_train, xs_val[torch.from_numpy(val_mask)], ls_val)
+        if cte_from is None:
+            cte_history = background.result() if background else fit_network(*cte_args)
+            background = None
         else:
             cte = cte_from.cte
             cte_history = history_from_dict(cte_from.metadata.get("training", {}).get(
                 "history", {}).get("cte", {"train_loss": [], "val_loss": [], "best_epoch": -1}))
     finally:
+        if background is not None:
+            background.cancel()
         exit_torch(saved)
     wall_time = time.perf_counter() - start
     cle_history = fit.history
 
     settings = {"epochs": config.epochs, "lr": config.lr, "batch_size": config.batch_size,
-                "epoch_subsample": config.epoch_subsample, "seed": config.seed, "num_threads": config.num_threads,
+                "epoch_subsample": config.epoch_subsample, "seed": config.seed,
+                "num_threads": config.num_threads,
+                "network_processes": 1 if per_network is None else 2,
                 "hidden_size": config.hidden_size, "num_layers": config.num_layers,
                 "cle_windows": config.cle_windows, "optimizer": "Adam",
                 "cle_loss": "MSE on min-max scaled l", "cte_loss": "cross-entropy",

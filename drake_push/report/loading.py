@@ -129,10 +129,14 @@ class Evaluation:
 
     @property
     def model(self) -> str:
-        """The CPM model's folder name (evaluation.json "model"), "" without one (the skin, the
-        geometric estimator, or a folder without evaluation.json)."""
+        """The CPM model's folder name (evaluation.json "model"), with its parent's for a folder
+        named only "model" as `drake-push dagger` writes them ("round_2/model"); "" without one
+        (the skin, the geometric estimator, or a folder without evaluation.json)."""
         model = self.info.get("model") or {}
-        return Path(str(model.get("model_dir", ""))).name if isinstance(model, dict) else ""
+        folder = Path(str(model.get("model_dir", ""))) if isinstance(model, dict) else Path()
+        if folder.name == "model" and folder.parent.name:
+            return f"{folder.parent.name}/{folder.name}"
+        return folder.name
 
     @property
     def model_digest(self) -> str:
