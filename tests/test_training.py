@@ -133,6 +133,14 @@ def test_an_error_in_the_second_process_is_raised_here(data):
         background.result()
 
 
+def test_a_cancelled_second_process_ends(data):
+    X, kind = torch.from_numpy(data[0]), torch.from_numpy(data[2])
+    background = BackgroundFit(ContactTypeEstimator(12, 8, 1), torch.nn.CrossEntropyLoss(),
+                               X, kind, X, kind, _config(epochs=10_000), "CTE")
+    background.cancel()  # as train_cpm does when the CLE's training raises
+    assert not background._process.is_alive() and background._process.exitcode != 0
+
+
 def test_the_kept_weights_are_those_of_the_lowest_validation_loss(data):
     result = train_cpm(*data, _config(epochs=6, batch_size=64, lr=3e-2))
     model = result.model
