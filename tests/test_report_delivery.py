@@ -11,7 +11,11 @@ import pytest
 from drake_push.experiments.spec import TrialSpec
 from drake_push.experiments.store import TrialStore
 from drake_push.experiments.summary import TrialResult, TrialSummary
-from drake_push.report.delivery import delivery_rows, push_time_ratio
+from drake_push.report.delivery import (
+    delivered_where_reference_did,
+    delivery_rows,
+    push_time_ratio,
+)
 from drake_push.report.loading import EvalTrial, load_evaluations
 from drake_push.report.markdown import write_report
 from drake_push.report.uncertainty import (
@@ -124,6 +128,8 @@ def test_delivery_row_of_the_sigma_stop_by_hand(campaign):
     # paired with the skin: 110/100, 104/80, 120/120, 120/90; T5 (error) and T6 (no skin
     # trial) unpaired: median of 1.0, 1.1, 1.3, 1.333 = 1.2
     assert row["push time / contact sensor"] == "1.20 (4 pairs)"
+    # the skin delivered T1..T5; of those the σ-stop delivered T1 and T2 (T5 is its error)
+    assert row["true < 5 cm where the contact sensor delivered"] == "2/5 = 40.00 %"
 
 
 def test_delivery_reference_and_other_campaigns(campaign):
@@ -141,6 +147,8 @@ def test_delivery_reference_and_other_campaigns(campaign):
     # no contact sensor on paper-tt: no ratio
     assert rows["LiDAR TT"]["campaign"] == "paper-tt"
     assert rows["LiDAR TT"]["push time / contact sensor"] == "–"
+    assert rows["LiDAR TT"]["true < 5 cm where the contact sensor delivered"] == "–"
+    assert skin["true < 5 cm where the contact sensor delivered"] == "reference"
 
 
 def _eval_trial(target, sim_time, seed=0, end="stopped"):
@@ -156,6 +164,27 @@ def test_push_time_ratio_averages_seeds_and_skips_errors():
     assert pairs == 2                                  # T3's error side is left out
     assert ratio == pytest.approx(np.median([110.0 / 100.0, 60.0 / 40.0]))   # 1.3
     assert math.isnan(push_time_ratio(condition, [_eval_trial(T[5], 10.0)])[0])
+
+
+def _delivered(target, true, seed=0, end="stopped"):
+    spec, result = trial("lidar", target, 100.0, 0.03 if true else 0.09, true=true, seed=seed,
+                         end=end)
+    return EvalTrial(spec=spec, summary=result.summary, series=result.series)
+
+
+def test_delivered_where_the_reference_did_by_hand():
+    # the reference delivered T1, T2 and T4 (both seeds of T4), missed T3; T5 it never ran
+    reference = [_delivered(T[0], True), _delivered(T[1], True), _delivered(T[2], False),
+                 _delivered(T[3], True, seed=0), _delivered(T[3], True, seed=1)]
+    # the condition: T1 yes, T2 no, T3 yes (not counted: the reference missed it), T4 one seed
+    # of two (not delivered), T5 yes (unpaired)
+    condition = [_delivered(T[0], True), _delivered(T[1], False), _delivered(T[2], True),
+                 _delivered(T[3], True, seed=0), _delivered(T[3], False, seed=1),
+                 _delivered(T[4], True)]
+    assert delivered_where_reference_did(condition, reference) == (1, 3)
+    # an error trial is not a delivery, whatever its summary says
+    assert delivered_where_reference_did([_delivered(T[0], True, end="error")],
+                                         reference) == (0, 1)
 
 
 def test_in_loop_samples_need_contact_on_both_sides(campaign):

@@ -18,7 +18,12 @@ Columns (`delivery_cells`):
   report order): the median, over the specs both ran (`statistics.pair_key`: object file,
   friction, target; several seeds of one spec averaged), of sim_time(condition) /
   sim_time(contact sensor). "–" without a reference or without a common spec; "reference" in
-  the contact sensor's own row.
+  the contact sensor's own row;
+- the true verdict over the pushes that the contact sensor delivered (its true verdict, on the
+  same specs, paired as above: a spec counts when every seed of the reference delivered and
+  as delivered when every seed of the condition did). The skin's misses are the controller's
+  (a timeout at a target it cannot reach in time); this column leaves them out and so measures
+  the substitute's own shortfall.
 """
 
 import numpy as np
@@ -35,7 +40,7 @@ PERCENTILES = (10, 50, 90)
 """The percentiles of the closest true contact-to-target distance in the table."""
 DELIVERY_HEADER = ["trials", "paper verdict", "true < 5 cm", f"true < {100 * TRUE_NEAR_M:g} cm",
                    *[f"min true d p{p} (cm)" for p in PERCENTILES], "median push time (s)",
-                   "push time / contact sensor"]
+                   "push time / contact sensor", "true < 5 cm where the contact sensor delivered"]
 
 
 def push_time(trial) -> float:
@@ -73,6 +78,18 @@ def push_time_ratio(trials, reference_trials) -> tuple[float, int]:
     return (float(np.median(ratios)) if ratios.size else float("nan")), int(ratios.size)
 
 
+def delivered_where_reference_did(trials, reference_trials) -> tuple[int, int]:
+    """(the specs that `trials` delivered by the true contact point, the specs the reference
+    delivered), over the specs both ran (`statistics.pair_key`); a spec counts as delivered
+    when every one of its trials (seeds) was, and error trials count as not delivered."""
+    def delivered(trial) -> float:
+        return 0.0 if trial.error else float(bool(trial.success_true))
+
+    _, condition, reference = paired_values(trials, reference_trials, delivered)
+    kept = reference == 1.0
+    return int(np.sum(condition[kept] == 1.0)), int(np.sum(kept))
+
+
 def reference_of(evaluation, evaluations):
     """The push-time reference of `evaluation`: the first of `evaluations` whose sensor is
     REFERENCE_SENSOR on the same campaign; None without one."""
@@ -94,17 +111,20 @@ def delivery_cells(evaluation, evaluations) -> list[str]:
     median = median_push_time(trials)
     reference = reference_of(evaluation, evaluations)
     if reference is evaluation:
-        ratio_text = "reference"
+        ratio_text = delivered_text = "reference"
     elif reference is None:
-        ratio_text = "–"
+        ratio_text = delivered_text = "–"
     else:
         ratio, pairs = push_time_ratio(trials, reference.trials)
         ratio_text = f"{ratio:.2f} ({pairs} pairs)" if pairs else "–"
+        delivered, of = delivered_where_reference_did(trials, reference.trials)
+        delivered_text = share_text([True] * delivered + [False] * (of - delivered)) \
+            if of else "–"
     near = [not t.error and np.isfinite(t.summary.min_distance)
             and t.summary.min_distance < TRUE_NEAR_M for t in trials]
     return [str(len(trials)), share_text(t.success_paper for t in trials),
             share_text(t.success_true for t in trials), share_text(near), *spread,
-            f"{median:.1f}" if np.isfinite(median) else "–", ratio_text]
+            f"{median:.1f}" if np.isfinite(median) else "–", ratio_text, delivered_text]
 
 
 def delivery_rows(evaluations, group_by: str = "none") -> tuple[list, list]:

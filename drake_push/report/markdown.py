@@ -170,7 +170,9 @@ def report_markdown(evaluations, tests, figures: dict, group_by: str = "none",
                  "its trials but the error trials; and, where the report has a contact-sensor "
                  "folder of the same campaign, the median over the specs both ran (object "
                  "file, friction, target; seeds averaged) of push time / the contact sensor's "
-                 "push time."), "",
+                 "push time, and the true verdict over the pushes the contact sensor delivered "
+                 "(its misses are the controller's: what is left is the substitute's own "
+                 "shortfall)."), "",
                 delivery_markdown(evaluations, group_by), "",
                 "## σ_l calibration in the loop", "",
                 *calibration_section(evaluations, calibration, figures.get("reliability")),
