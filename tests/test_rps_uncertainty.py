@@ -10,6 +10,7 @@ import pytest
 from drake_push.control.rps import ReactivePushingController, RpsMode, RpsParams, rps_twist
 from drake_push.control.uncertainty import (
     StopRule,
+    next_progress,
     UncertaintyAwareParams,
     should_stop,
     speed_scale,
@@ -84,6 +85,46 @@ def test_the_controller_stops_at_its_closest_approach():
     update = system.EvalUniquePeriodicDiscreteUpdate(context)
     modes.append(RpsMode(int(update.get_vector(1).GetAtIndex(0))))
     assert modes == [RpsMode.NORMAL] * 4 + [RpsMode.STOP]
+
+
+def test_progress_and_the_stall_rule_by_hand():
+    assert next_progress(0.040, (math.inf, 0.0), 3.0, 0.002) == (0.040, 3.0)   # first update
+    assert next_progress(0.0385, (0.040, 3.0), 4.0, 0.002) == (0.040, 3.0)     # fell 1.5 mm
+    assert next_progress(0.0379, (0.040, 3.0), 5.0, 0.002) == (0.0379, 5.0)    # fell 2.1 mm
+    stall = StopRule(stall_time=10.0)
+    # at 1.5 cm with σ_l = 8.9 cm: the k·σ rule cannot fire; the stall rule fires after 10 s
+    assert not should_stop(0.015, 0.015, 0.05, stall, 0.089, ON, stalled_for=9.9)
+    assert should_stop(0.015, 0.015, 0.05, stall, 0.089, ON, stalled_for=10.0)
+    assert not should_stop(0.051, 0.015, 0.05, stall, 0.089, ON, stalled_for=100.0)  # outside
+    assert not should_stop(0.015, 0.015, 0.05, StopRule(), 0.089, ON, stalled_for=100.0)
+    assert not should_stop(0.015, 0.015, 0.05, stall, 0.2, ON, stalled_for=100.0)   # holding
+    with pytest.raises(ValueError, match="rps.stop.stall_time must be a number >= 0"):
+        StopRule(stall_time=-1.0).validate()
+
+
+def test_the_controller_stops_when_its_push_stalls_at_the_target():
+    """Creeping at 1.5 cm from the target with σ_l = 8 cm, never closer: STOP 10 s after the
+    last progress with stall_time = 10 s, never without it."""
+    modes = {}
+    for stall_time in (0.0, 10.0):
+        params = RpsParams(stop=StopRule(closest_approach=True, stall_time=stall_time),
+                           uncertainty=ON)
+        system = ReactivePushingController(params)
+        context = system.CreateDefaultContext()
+        system.get_contact_input_port().FixValue(context, [1, 0.0])
+        system.get_target_input_port().FixValue(context, [0.315, 0.0])   # ‖d̂‖ = 1.5 cm
+        system.get_base_pose_input_port().FixValue(context, [0.0, 0.0, 0.0])
+        system.get_contact_sigma_input_port().FixValue(context, [0.08])
+        seen = []
+        for step in range(120):                  # 12 s at the 10 Hz control period
+            context.SetTime(0.1 * step)
+            update = system.EvalUniquePeriodicDiscreteUpdate(context)
+            context.SetDiscreteState(update)
+            seen.append(RpsMode(int(update.get_vector(1).GetAtIndex(0))))
+        modes[stall_time] = seen
+    assert RpsMode.STOP not in modes[0.0]
+    first_stop = modes[10.0].index(RpsMode.STOP)
+    assert first_stop == 100                     # t = 10.0 s after the first update at t = 0
 
 
 def _controller(contact, pose, target, sigma, uncertainty=ON):

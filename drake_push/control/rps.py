@@ -20,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_push.control.uncertainty import (
     StopRule,
     UncertaintyAwareParams,
+    next_progress,
     should_stop,
     speed_scale,
 )
@@ -64,7 +65,7 @@ class RpsParams:
         baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
     control_period: period (s) of the controller update.
     stop: when to stop beyond the paper's ‖d‖ < d_succ (`drake_push.control.uncertainty`):
-        a margin, and the closest approach inside d_succ; off by default.
+        a margin, the closest approach and a stall inside d_succ; off by default.
     uncertainty: the uncertainty-aware option (`drake_push.control.uncertainty`), off by
         default: stop on ‖d̂‖ + k·σ_l, slow down or hold on a large σ_l.
     """
@@ -267,6 +268,7 @@ class ReactivePushingController(LeafSystem):
         self._mode_index = self.DeclareDiscreteState(np.array([float(RpsMode.APPROACH)]))
         self._had_contact_index = self.DeclareDiscreteState(np.zeros(1))
         self._closest_index = self.DeclareDiscreteState(np.array([np.inf]))
+        self._progress_index = self.DeclareDiscreteState(np.array([np.inf, 0.0]))
         self._paper_stop = p.stop == StopRule() and not p.uncertainty.enabled
 
         self._twist_output = self.DeclareStateOutputPort("twist", self._twist_index)
@@ -300,6 +302,7 @@ class ReactivePushingController(LeafSystem):
         discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, RpsMode.APPROACH)
         discrete_state.get_mutable_vector(self._had_contact_index).SetAtIndex(0, 0.0)
         discrete_state.get_mutable_vector(self._closest_index).SetAtIndex(0, np.inf)
+        discrete_state.get_mutable_vector(self._progress_index).SetFromVector([np.inf, 0.0])
 
     def _update(self, context, discrete_state):
         p = self.params
@@ -314,7 +317,13 @@ class ReactivePushingController(LeafSystem):
         if not self._paper_stop and in_contact:
             sigma = 0.0 if self._sigma_input is None else float(self._sigma_input.Eval(context)[0])
             closest = context.get_discrete_state(self._closest_index).GetAtIndex(0)
-            stop = should_stop(dist, closest, p.d_succ, p.stop, sigma, p.uncertainty)
+            t = context.get_time()
+            progress = next_progress(
+                dist, tuple(context.get_discrete_state(self._progress_index).value()), t,
+                p.stop.rise)
+            stop = should_stop(dist, closest, p.d_succ, p.stop, sigma, p.uncertainty,
+                               stalled_for=t - progress[1])
+            discrete_state.get_mutable_vector(self._progress_index).SetFromVector(progress)
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p, stop=stop)
             twist = rps_twist(base_pose, contact_l, target, mode, p)
             if self._sigma_input is not None:

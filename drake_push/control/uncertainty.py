@@ -5,7 +5,10 @@ notion; docs/index.md, "Delivering the object").
 The stop rule (`StopRule`, `rps.stop.*`; off by default, which is the paper's ‖d̂‖ < d_succ):
 a `margin` (m) is added to ‖d̂‖ before the comparison, and with `closest_approach` the RPS also
 stops inside d_succ as soon as ‖d̂‖ has risen `rise` above its smallest value: it has passed its
-closest approach, so pushing on would only move the contact point away again.
+closest approach, so pushing on would only move the contact point away again. With
+`stall_time` it also stops inside d_succ once ‖d̂‖ has not fallen by `rise` for that long: the
+push has stalled there (e.g. creeping at the target while a k·σ margin keeps the σ rule from
+ever firing), and waiting on would only run into the time limit.
 
 Three rules, applied only while the estimate says "contact" (without contact there is no l to
 be unsure of, and the RPS approaches or creeps as always):
@@ -39,19 +42,33 @@ class StopRule:
     closest_approach: bool = False
     """Inside d_succ, also stop once ‖d̂‖ has risen `rise` above its smallest value so far."""
     rise: float = 0.002
-    """The rise of ‖d̂‖ (m) that marks the closest approach as passed."""
+    """The rise of ‖d̂‖ (m) that marks the closest approach as passed, and the fall that counts
+    as progress for `stall_time`."""
+    stall_time: float = 0.0
+    """Inside d_succ, also stop once ‖d̂‖ has not fallen by `rise` for this long (s; 0: off)."""
 
     def validate(self) -> None:
         check_non_negative("rps.stop.margin", self.margin)
         check_bool("rps.stop.closest_approach", self.closest_approach)
         check_positive("rps.stop.rise", self.rise)
+        check_non_negative("rps.stop.stall_time", self.stall_time)
+
+
+def next_progress(dist: float, progress: tuple[float, float], t: float,
+                  rise: float) -> tuple[float, float]:
+    """The (‖d̂‖ (m), time (s)) of the last progress after an update in contact at time `t`:
+    (dist, t) when ‖d̂‖ has fallen by `rise` below the last progress's (or at the first update,
+    whose progress is (inf, 0)), else `progress` unchanged."""
+    return (dist, t) if dist < progress[0] - rise else progress
 
 
 def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
-                sigma: float = 0.0, uncertainty: "UncertaintyAwareParams | None" = None) -> bool:
+                sigma: float = 0.0, uncertainty: "UncertaintyAwareParams | None" = None,
+                stalled_for: float = 0.0) -> bool:
     """Whether the RPS stops at this update: ‖d̂‖ = `dist` (m), `closest` the smallest ‖d̂‖
     of the earlier updates in contact (m; inf before any), σ_l = `sigma` (m) used only with an
-    enabled `uncertainty`. Never stops on a non-finite σ_l nor on one above hold_sigma."""
+    enabled `uncertainty`, `stalled_for` the time (s) since ‖d̂‖ last fell by `rise`
+    (`next_progress`). Never stops on a non-finite σ_l nor on one above hold_sigma."""
     use_sigma = uncertainty is not None and uncertainty.enabled
     if use_sigma and speed_scale(sigma, uncertainty) == 0.0:
         return False
@@ -59,7 +76,10 @@ def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
                                       else 0.0)
     if effective < d_succ:
         return True
-    return rule.closest_approach and dist < d_succ and dist > closest + rule.rise
+    if dist >= d_succ:
+        return False
+    return ((rule.closest_approach and dist > closest + rule.rise)
+            or (rule.stall_time > 0 and stalled_for >= rule.stall_time))
 
 
 @dataclass
