@@ -138,7 +138,7 @@ def test_a_cancelled_second_process_ends(data):
     background = BackgroundFit(ContactTypeEstimator(12, 8, 1), torch.nn.CrossEntropyLoss(),
                                X, kind, X, kind, _config(epochs=10_000), "CTE")
     background.cancel()  # as train_cpm does when the CLE's training raises
-    assert not background._process.is_alive() and background._process.exitcode != 0
+    assert background._process.poll() is not None and background._process.returncode != 0
 
 
 def test_the_kept_weights_are_those_of_the_lowest_validation_loss(data):

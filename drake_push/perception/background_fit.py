@@ -13,12 +13,20 @@ each, instead of one after the other with two threads each
 The child runs the same `fit_network` on the same tensors with `config.num_threads` threads and
 `torch.use_deterministic_algorithms(True)`, so a network fitted there is bit-for-bit the one this
 process would fit with that thread count (tests/test_training.py). Its progress bar is the
-second line (tqdm position 1). The child is spawned, not forked: torch's thread pools do not
-survive a fork.
+second line (tqdm position 1). The child is a fresh interpreter
+(`python -m drake_push.perception.background_fit IN OUT`), not a fork (torch's thread pools do
+not survive one) nor multiprocessing's spawn, which would run again the top level of a user's
+script that has no `if __name__ == "__main__"` guard. The job and its result go through two
+pickle files in a temporary folder.
 """
 
-import multiprocessing
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import traceback
+from pathlib import Path
 
 import numpy as np
 
@@ -29,10 +37,13 @@ from drake_push.perception.fitting import NetworkHistory, TrainingConfig, enter_
 import torch  # noqa: E402  (after pydrake)
 
 
-def _fit_in_child(send, net, loss_fn, arrays, config: TrainingConfig, name: str, val_loss_fn):
-    """The child's work: fit `net` on the arrays (numpy: X_train, y_train, X_val, y_val) and
-    send ("ok", (its state as numpy arrays, its history)) or ("error", the exception)."""
+def fit_job(job_path: str, result_path: str) -> None:
+    """The child's work: fit the network of the pickled job (net, loss_fn, numpy arrays
+    X_train, y_train, X_val, y_val, config, name, val_loss_fn) and pickle ("ok", (its state as
+    numpy arrays, its history)) or ("error", the exception) to `result_path`."""
     try:
+        with open(job_path, "rb") as f:
+            net, loss_fn, arrays, config, name, val_loss_fn = pickle.load(f)
         tensors = [torch.from_numpy(a) for a in arrays]
         saved = enter_torch(config)
         try:
@@ -41,45 +52,52 @@ def _fit_in_child(send, net, loss_fn, arrays, config: TrainingConfig, name: str,
         finally:
             exit_torch(saved)
         state = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
-        send.send(("ok", (state, history)))
+        result = ("ok", (state, history))
     except BaseException as error:  # everything goes back to the parent, which raises it
+        result = ("error", error)
+    with open(result_path, "wb") as f:
         try:
-            send.send(("error", error))
+            pickle.dump(result, f)
         except Exception:  # an exception that does not pickle: its text
-            send.send(("error", RuntimeError(traceback.format_exc())))
-    finally:
-        send.close()
+            f.seek(0)
+            f.truncate()
+            pickle.dump(("error", RuntimeError(traceback.format_exc())), f)
 
 
 class BackgroundFit:
     """`fit_network(net, loss_fn, X_train, y_train, X_val, y_val, config, name, val_loss_fn)`
-    run in a spawned process; `result()` waits for it, loads the kept weights into `net` (in
+    run in a child interpreter; `result()` waits for it, loads the kept weights into `net` (in
     eval mode) and returns the NetworkHistory. An exception in the child is raised again by
-    `result()`; a child that dies without a word is a RuntimeError naming the network."""
+    `result()`; a child that dies without a result is a RuntimeError naming the network."""
 
     def __init__(self, net: torch.nn.Module, loss_fn, X_train: torch.Tensor,
                  y_train: torch.Tensor, X_val: torch.Tensor, y_val: torch.Tensor,
                  config: TrainingConfig, name: str, val_loss_fn=None):
         self.net, self.name = net, name
+        self._folder = tempfile.TemporaryDirectory(prefix="drake_push_fit_")
+        job, self._result_path = (str(Path(self._folder.name) / n) for n in ("job", "result"))
         arrays = [np.ascontiguousarray(t.numpy()) for t in (X_train, y_train, X_val, y_val)]
-        context = multiprocessing.get_context("spawn")
-        self._receive, send = context.Pipe(duplex=False)
-        self._process = context.Process(
-            target=_fit_in_child, args=(send, net, loss_fn, arrays, config, name, val_loss_fn),
-            name=f"fit {name}", daemon=True)  # daemon: it ends with this process
-        self._process.start()
-        send.close()
+        with open(job, "wb") as f:
+            pickle.dump((net, loss_fn, arrays, config, name, val_loss_fn), f,
+                        protocol=pickle.HIGHEST_PROTOCOL)
+        package_root = str(Path(__file__).resolve().parents[2])  # this very drake_push
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+            [package_root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "drake_push.perception.background_fit", job,
+             self._result_path], env=env, stdin=subprocess.DEVNULL)
 
     def result(self) -> NetworkHistory:
         try:
-            kind, payload = self._receive.recv()
-        except EOFError:
-            self._process.join()
-            raise RuntimeError(f"training {self.name}: its process ended without a result "
-                               f"(exit code {self._process.exitcode})") from None
+            code = self._process.wait()
+            try:
+                with open(self._result_path, "rb") as f:
+                    kind, payload = pickle.load(f)
+            except (OSError, EOFError, pickle.UnpicklingError):
+                raise RuntimeError(f"training {self.name}: its process ended without a result "
+                                   f"(exit code {code})") from None
         finally:
-            self._receive.close()
-        self._process.join()
+            self._folder.cleanup()
         if kind == "error":
             raise payload
         state, history = payload
@@ -89,7 +107,11 @@ class BackgroundFit:
 
     def cancel(self) -> None:
         """Ends the child without waiting for its result (after an error in this process)."""
-        if self._process.is_alive():
+        if self._process.poll() is None:
             self._process.terminate()
-        self._process.join()
-        self._receive.close()
+        self._process.wait()
+        self._folder.cleanup()
+
+
+if __name__ == "__main__":
+    fit_job(sys.argv[1], sys.argv[2])
