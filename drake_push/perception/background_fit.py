@@ -6,7 +6,7 @@ each, instead of one after the other with two threads each
 (`TrainingConfig.network_processes`; `benchmarks/bench_training.py` measures the gain):
 
     background = BackgroundFit(cte, nn.CrossEntropyLoss(), X, kind, X_val, kind_val, config,
-                               "CTE")          # starts a spawned process fitting a copy of cte
+                               "CTE")          # a child Python process fits a copy of cte
     ...                                         # fit the CLE here meanwhile
     cte_history = background.result()          # waits; loads the fitted weights into cte
 
