@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import torch  # noqa: E402  (conftest imports pydrake first)
 
 from drake_push.control.rps import ReactivePushingController, RpsMode, RpsParams, rps_twist
 from drake_push.control.uncertainty import (
@@ -216,3 +217,22 @@ def test_the_delivery_system_differs_from_lidar_in_its_stop_and_its_model():
     assert delivery.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger"
     assert dataclasses.replace(delivery.cpm, model_dir="") == lidar.cpm
     assert delivery.contact_source == lidar.contact_source
+
+
+def test_the_sigma_system_ships_a_model_with_sigma_and_every_rule_on():
+    from drake_push.resources import data_dir
+    from drake_push.station.builder import build_system  # noqa: I001  (plant-building tests)
+    from drake_push.station.config import load_system_config
+
+    config = load_system_config("lidar_sigma")
+    assert config.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger_sigma"
+    assert config.rps.stop == StopRule(closest_approach=True, stall_time=10.0)
+    assert config.rps.uncertainty == UncertaintyAwareParams(
+        enabled=True, k_sigma=1.0, slow_sigma=0.05, hold_sigma=0.15)
+    system = build_system(config, [2.0, 0.0])   # the station accepts it: the model has σ_l
+    assert system.cpm.has_uncertainty
+    # the same CTE as cpm_dagger (trained on the same windows): only the CLE differs
+    dagger = build_system(load_system_config("lidar_delivery"), [2.0, 0.0])
+    for a, b in zip(system.cpm.model.cte.state_dict().values(),
+                    dagger.cpm.model.cte.state_dict().values()):
+        assert torch.equal(a, b)

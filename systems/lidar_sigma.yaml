@@ -1,0 +1,22 @@
+# The LiDAR robot that knows how sure it is. Its CPM is models/cpm_dagger_sigma: cpm_dagger's
+# training data (the skin's pushes and the robot's own, DAgger) and its CTE, with a
+# heteroscedastic CLE whose variance head gives σ_l, the standard deviation (m) of the contact
+# location (models/README.md, "In the loop"). The RPS stops when the estimated distance plus
+# k_sigma·σ_l is under the paper's 5 cm (rps.uncertainty), inside 5 cm at the estimate's
+# closest approach, or after stall_time s inside 5 cm without progress (rps.stop); it slows
+# above slow_sigma and holds above hold_sigma or on a non-finite σ_l.
+# Measured on paper-nt: 90.3 % delivered by the true contact point, 100 % by the paper's
+# verdict, push time 1.08 times the skin's (docs/index.md, "Delivering the object").
+description: "LiDAR -> descriptor -> CPM with sigma_l trained on its own pushes -> RPS stopping on distance + sigma, at the closest approach or on a stall"
+contact_source: lidar
+cpm:
+  model_dir: cpm_dagger_sigma
+rps:
+  stop:
+    closest_approach: true
+    stall_time: 10.0
+  uncertainty:
+    enabled: true
+    k_sigma: 1.0
+    slow_sigma: 0.05
+    hold_sigma: 0.15
