@@ -236,3 +236,12 @@ def test_the_sigma_system_ships_a_model_with_sigma_and_every_rule_on():
     for a, b in zip(system.cpm.model.cte.state_dict().values(),
                     dagger.cpm.model.cte.state_dict().values()):
         assert torch.equal(a, b)
+
+
+def test_the_rgbd_delivery_system_is_rgbd_with_the_delivery_stop():
+    from drake_push.station.config import load_system_config  # noqa: I001
+
+    delivery, rgbd = load_system_config("rgbd_delivery"), load_system_config("rgbd")
+    assert delivery.rps.stop == load_system_config("lidar_delivery").rps.stop
+    assert dataclasses.replace(delivery.rps, stop=StopRule()) == rgbd.rps
+    assert delivery.cpm == rgbd.cpm and delivery.contact_source == "rgbd"
