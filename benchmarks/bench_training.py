@@ -12,7 +12,7 @@ the median round kept: the shipped model's recipe (batch 256, every 3rd window p
 epochs, both networks one after the other with 2 threads: 689 s for the paper data on this
 machine) and the candidate (`TrainingConfig()` with the options given). Each round times a run
 of 1 and of 3 epochs: the difference over 2 is the cost of an epoch, the rest the run's fixed
-cost (a second process's start, the validation metrics). Printed: both for each recipe, the
+cost (starting a second process and handing it the windows). Printed: both for each recipe, the
 ratio, and the projected time of a full run (fixed + epochs × per epoch; early stopping only
 shortens it). Per-epoch cost is half the story: a candidate that sees each window fewer times
 must be shown to reach the same validation metrics with `drake-push train` (models/README.md,
