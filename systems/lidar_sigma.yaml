@@ -6,7 +6,8 @@
 # closest approach, or after stall_time s inside 5 cm without progress (rps.stop); it slows
 # above slow_sigma and holds above hold_sigma or on a non-finite σ_l.
 # Measured on paper-nt: 90.3 % delivered by the true contact point, 100 % by the paper's
-# verdict, push time 1.08 times the skin's (docs/index.md, "Delivering the object").
+# verdict, push time 1.08 times the skin's; on paper-tt 86.1 % and 95.8 % (docs/index.md,
+# "Delivering the object"). lidar_delivery delivers more (94.4 / 93.1 %) in more time.
 description: "LiDAR -> descriptor -> CPM with sigma_l trained on its own pushes -> RPS stopping on distance + sigma, at the closest approach or on a stall"
 contact_source: lidar
 cpm:
