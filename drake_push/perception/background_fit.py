@@ -2,9 +2,9 @@
 
 The CPM's CLE and CTE share nothing but their input windows, so on two cores they can train
 side by side, one thread each, instead of one after the other with two threads each
-(`TrainingConfig.network_processes`). `benchmarks/bench_training.py` measured 0.94 times the
-time on an idle machine; its use is a busy one, where a 2-thread torch process slows down
-several-fold and two 1-thread processes do not (models/README.md, "Training cost"):
+(`TrainingConfig.network_processes`). `benchmarks/bench_training.py` measured 0.72 times the
+time on an idle machine, and on a busy one a 2-thread torch process slows down several-fold
+while two 1-thread processes do not (models/README.md, "Training cost"):
 
     background = BackgroundFit(cte, nn.CrossEntropyLoss(), X, kind, X_val, kind_val, config,
                                "CTE")          # a child Python process fits a copy of cte

@@ -44,7 +44,7 @@ class TrainingConfig:
     (0 leaves torch's setting)."""
     network_processes: int = 2
     """2: with num_threads >= 2, the CTE is fitted in a second process while the CLE is fitted
-    in this one, each with num_threads // 2 threads (`background_fit`: 0.94 times the time on
+    in this one, each with num_threads // 2 threads (`background_fit`: 0.72 times the time on
     an idle 2-core machine, and no several-fold slow-down when other work shares the cores, as
     a 2-thread process suffers; models/README.md "Training cost"); 1, or fewer than 2 threads:
     one after the other, in this process, with num_threads threads."""
