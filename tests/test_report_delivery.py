@@ -181,10 +181,12 @@ def test_delivered_where_the_reference_did_by_hand():
     condition = [_delivered(T[0], True), _delivered(T[1], False), _delivered(T[2], True),
                  _delivered(T[3], True, seed=0), _delivered(T[3], False, seed=1),
                  _delivered(T[4], True)]
-    assert delivered_where_reference_did(condition, reference) == (1, 3)
+    # in key order T1, T2, T4
+    assert delivered_where_reference_did(condition, reference) == [True, False, False]
     # an error trial is not a delivery, whatever its summary says
     assert delivered_where_reference_did([_delivered(T[0], True, end="error")],
-                                         reference) == (0, 1)
+                                         reference) == [False]
+    assert delivered_where_reference_did(condition, [_delivered(T[5], True)]) == []
 
 
 def test_in_loop_samples_need_contact_on_both_sides(campaign):

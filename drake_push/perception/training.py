@@ -137,17 +137,18 @@ def train_cpm(X_train, l_train, type_train, X_val, l_val, type_val,
 
     start = time.perf_counter()
     per_network = per_network_config(config) if cte_from is None else None
-    saved = enter_torch(per_network or config)
+    fit_config = per_network or config  # each network's threads
+    saved = enter_torch(fit_config)
     background = None
     try:
         if cte_from is None:
             torch.manual_seed(config.seed)
             cte = ContactTypeEstimator(S, config.hidden_size, config.num_layers)
             cte_args = (cte, nn.CrossEntropyLoss(), xs_train, torch.from_numpy(type_train),
-                        xs_val, torch.from_numpy(type_val), per_network or config, "CTE")
+                        xs_val, torch.from_numpy(type_val), fit_config, "CTE")
             if per_network is not None:
                 background = BackgroundFit(*cte_args)
-        fit = train_cle(per_network or config, S, xs_train[torch.from_numpy(train_mask)],
+        fit = train_cle(fit_config, S, xs_train[torch.from_numpy(train_mask)],
                         ls_train, xs_val[torch.from_numpy(val_mask)], ls_val)
         if cte_from is None:
             cte_history = background.result() if background else fit_network(*cte_args)

@@ -78,16 +78,16 @@ def push_time_ratio(trials, reference_trials) -> tuple[float, int]:
     return (float(np.median(ratios)) if ratios.size else float("nan")), int(ratios.size)
 
 
-def delivered_where_reference_did(trials, reference_trials) -> tuple[int, int]:
-    """(the specs that `trials` delivered by the true contact point, the specs the reference
-    delivered), over the specs both ran (`statistics.pair_key`); a spec counts as delivered
-    when every one of its trials (seeds) was, and error trials count as not delivered."""
+def delivered_where_reference_did(trials, reference_trials) -> list[bool]:
+    """Whether `trials` delivered (by the true contact point), one flag per spec that the
+    reference delivered, over the specs both ran (`statistics.pair_key`); a spec counts as
+    delivered when every one of its trials (seeds) was, and error trials count as not
+    delivered."""
     def delivered(trial) -> float:
         return 0.0 if trial.error else float(bool(trial.success_true))
 
     _, condition, reference = paired_values(trials, reference_trials, delivered)
-    kept = reference == 1.0
-    return int(np.sum(condition[kept] == 1.0)), int(np.sum(kept))
+    return (condition[reference == 1.0] == 1.0).tolist()
 
 
 def reference_of(evaluation, evaluations):
@@ -117,9 +117,7 @@ def delivery_cells(evaluation, evaluations) -> list[str]:
     else:
         ratio, pairs = push_time_ratio(trials, reference.trials)
         ratio_text = f"{ratio:.2f} ({pairs} pairs)" if pairs else "–"
-        delivered, of = delivered_where_reference_did(trials, reference.trials)
-        delivered_text = share_text([True] * delivered + [False] * (of - delivered)) \
-            if of else "–"
+        delivered_text = share_text(delivered_where_reference_did(trials, reference.trials))
     near = [not t.error and np.isfinite(t.summary.min_distance)
             and t.summary.min_distance < TRUE_NEAR_M for t in trials]
     return [str(len(trials)), share_text(t.success_paper for t in trials),
