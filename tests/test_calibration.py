@@ -19,6 +19,7 @@ from drake_push.perception.calibration import (
     plot_reliability,
     reliability_curve,
     sigma_floor_for_coverage,
+    sigma_scale_for_coverage,
 )
 
 
@@ -141,3 +142,37 @@ def test_sigma_floor_for_coverage_recovers_a_missing_noise():
         pytest.approx(0.01, rel=0.03)
     with pytest.raises(ValueError, match="no window has a finite sigma"):
         sigma_floor_for_coverage([0.1], [np.nan])
+
+
+def test_sigma_scale_for_coverage_undoes_a_known_factor():
+    error, sigma = gaussian_errors()
+    # σ_net twice the true σ: the factor is 1/2; a third of it: 3
+    assert sigma_scale_for_coverage(error, 2 * sigma) == pytest.approx(0.5, rel=0.01)
+    assert sigma_scale_for_coverage(error, sigma / 3) == pytest.approx(3.0, rel=0.01)
+    assert sigma_scale_for_coverage(error, sigma) == pytest.approx(1.0, rel=0.01)
+    # with a floor: σ = sqrt((s · 2σ_true)² + f²) is calibrated for some s < 1/2
+    floored = sigma_scale_for_coverage(error, 2 * sigma, floor=0.005)
+    assert floored < 0.5
+    assert coverage(error, np.sqrt((floored * 2 * sigma) ** 2 + 0.005 ** 2), 1.0) == \
+        pytest.approx(0.683, abs=0.02)
+    with pytest.raises(ValueError, match="no window has a finite sigma"):
+        sigma_scale_for_coverage([0.1], [np.nan])
+    with pytest.raises(ValueError, match="floor must be a finite number >= 0"):
+        sigma_scale_for_coverage([0.1], [0.1], floor=-0.01)
+
+
+def test_sigma_scale_balances_1_and_2_sigma_for_heavy_tails():
+    """Laplace errors with σ_net their standard deviation: 1σ covers 75.7 % (too many), 2σ
+    94.1 %. A factor s gives 1 − exp(−√2 k s); the fitted s balances both gaps."""
+    rng = np.random.default_rng(3)
+    error = rng.laplace(0.0, 0.01 / math.sqrt(2), 200000)
+    sigma = np.full_like(error, 0.01)
+    assert coverage(error, sigma, 1.0) == pytest.approx(1 - math.exp(-math.sqrt(2)), abs=0.005)
+    scale = sigma_scale_for_coverage(error, sigma)
+    gap1 = abs(1 - math.exp(-math.sqrt(2) * scale) - nominal_coverage(1.0))
+    gap2 = abs(1 - math.exp(-2 * math.sqrt(2) * scale) - nominal_coverage(2.0))
+    assert scale < 1 and gap1 == pytest.approx(gap2, abs=0.005)
+    # the closed-form balance: 1 − e^{−a} − 0.6827 = 0.9545 − 1 + e^{−2a}, a = √2 s
+    a = -math.log((-1 + math.sqrt(1 + 4 * (2 - nominal_coverage(1.0) - nominal_coverage(2.0))))
+                  / 2)
+    assert scale == pytest.approx(a / math.sqrt(2), rel=0.01)

@@ -12,6 +12,7 @@ Bad input raises ValueError anywhere below; `main` prints it as one line and exi
 import argparse
 
 from drake_push.cli import (
+    calibrate,
     campaign,
     dagger,
     objects,
@@ -22,7 +23,8 @@ from drake_push.cli import (
     train,
 )
 
-COMMAND_MODULES = (run, campaign, train, dagger, reproduce, robustness, objects, perceive)
+COMMAND_MODULES = (run, campaign, train, calibrate, dagger, reproduce, robustness, objects,
+                   perceive)
 """The command modules, each with `register(commands)`."""
 
 

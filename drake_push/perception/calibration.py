@@ -100,6 +100,36 @@ def sigma_floor_for_coverage(error, sigma, k: float = 1.0, level: float | None =
     return high
 
 
+SCALES = np.geomspace(0.05, 20.0, 4001)
+"""The candidate factors of `sigma_scale_for_coverage` (0.15 % apart)."""
+
+
+def sigma_scale_for_coverage(error, sigma_net, floor: float = 0.0, ks=(1.0, 2.0),
+                             scales=SCALES) -> float:
+    """The factor s of σ = sqrt((s σ_net)² + floor²) whose coverage is nearest the nominal
+    share at every k of `ks`: of `scales`, the one with the smallest largest gap
+    |coverage(k) − nominal_coverage(k)| (among equals, the nearest to 1 in ratio). With errors
+    heavier-tailed than a Gaussian no s makes 1σ and 2σ both nominal; this one balances them.
+    Fit it on windows other than those it is judged on. Windows with a non-finite σ_net are
+    left out (ValueError if none is left)."""
+    error, sigma_net = _pairs(error, sigma_net)
+    if not error.size:
+        raise ValueError("sigma_scale_for_coverage: no window has a finite sigma")
+    if not (math.isfinite(floor) and floor >= 0):
+        raise ValueError(f"sigma_scale_for_coverage: floor must be a finite number >= 0 (m), "
+                         f"got {floor!r}")
+    scales = np.asarray(scales, dtype=np.float64)
+    magnitude = np.abs(error)
+    gaps = np.zeros(len(scales))
+    for k in ks:
+        nominal = nominal_coverage(k)
+        observed = np.array([np.mean(magnitude <= k * np.sqrt((s * sigma_net) ** 2 + floor ** 2))
+                             for s in scales])
+        gaps = np.maximum(gaps, np.abs(observed - nominal))
+    best = np.flatnonzero(gaps <= gaps.min() + 1e-12)
+    return float(scales[best[np.argmin(np.abs(np.log(scales[best])))]])
+
+
 def calibration_summary(l_hat, sigma, l_true) -> dict:
     """σ_l against the errors of l̂ (m) on some windows: their count, how many have a
     non-finite σ, the 1σ and 2σ coverage (and their nominal 68.3 / 95.4 %), the NLL, the RMSE

@@ -6,13 +6,14 @@
       cte.pt      torch state_dict of the Contact Type Estimator
       model.json  format, architecture, the sha256 of every .pt file, class names, scalers,
                   descriptor (DescriptorConfig fields, S, window, kind), uncertainty (method,
-                  members, σ floor), data (file, sha256, counts), training settings and
+                  members, σ floor, σ scale), data (file, sha256, counts), training settings and
                   history, validation metrics
 
 A model without uncertainty is written as "drake-push cpm v1", exactly as before the
 uncertainty methods existed; one with uncertainty as "drake-push cpm v2", which adds the
-`uncertainty` object ({method, members, sigma_floor_m}) and, for an ensemble, the files
-`cle_1` …; the heteroscedastic CLE's head has `architecture.cle_outputs` = 2. Both load;
+`uncertainty` object ({method, members, sigma_floor_m, sigma_scale}; a folder written before
+`sigma_scale` existed loads with 1) and, for an ensemble, the files `cle_1` …; the
+heteroscedastic CLE's head has `architecture.cle_outputs` = 2. Both load;
 a v1 folder gives a model whose σ_l is NaN.
 
 Every file is written atomically, the two state_dicts first and model.json last, so a folder
@@ -113,7 +114,8 @@ def save_cpm(model: CpmModel, model_dir) -> Path:
                          "cle_outputs": model.cle.head.out_features,
                          "cte_outputs": len(model.class_names)},
         **({"uncertainty": {"method": model.uncertainty, "members": len(model.cles),
-                            "sigma_floor_m": float(model.sigma_floor)}} if uncertain else {}),
+                            "sigma_floor_m": float(model.sigma_floor),
+                            "sigma_scale": float(model.sigma_scale)}} if uncertain else {}),
         "class_names": list(model.class_names),
         "descriptor": model.descriptor.to_dict(),
         "scalers": {"input": model.input_scaler.to_dict(), "l": model.l_scaler.to_dict()},
@@ -192,15 +194,16 @@ def _load_state(net, model_dir: Path, sidecar: dict, name: str, json_path: Path)
                               f"{first}") from None
 
 
-def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, type]:
-    """(method, CLE networks, σ floor (m), CLE class) of a sidecar; v1 has no uncertainty."""
+def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, float, type]:
+    """(method, CLE networks, σ floor (m), σ scale, CLE class) of a sidecar; v1 has no
+    uncertainty."""
     outputs = sidecar.get("architecture", {}).get("cle_outputs", 1)
     if outputs not in (1, 2):
         raise CheckpointError(f"{json_path}: architecture.cle_outputs is {outputs!r}, expected "
                               f"1 (l) or 2 (l and its log-variance)")
     net = HeteroscedasticCLE if outputs == 2 else ContactLocationEstimator
     if sidecar["format"] == FORMAT:
-        return "none", 1, 0.0, net
+        return "none", 1, 0.0, 1.0, net
     entry = _field(sidecar, json_path, "uncertainty")
     method, members, floor = (entry.get(key) if isinstance(entry, dict) else None
                               for key in ("method", "members", "sigma_floor_m"))
@@ -216,10 +219,15 @@ def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, type]
             or not math.isfinite(floor) or floor < 0:
         raise CheckpointError(f"{json_path}: uncertainty.sigma_floor_m is {floor!r}, expected "
                               f"a finite number >= 0 (m)")
+    scale = entry.get("sigma_scale", 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
+            or not math.isfinite(scale) or scale <= 0:
+        raise CheckpointError(f"{json_path}: uncertainty.sigma_scale is {scale!r}, expected "
+                              f"a finite number > 0")
     if method == "heteroscedastic" and outputs != 2:
         raise CheckpointError(f"{json_path}: a heteroscedastic CLE has "
                               f"architecture.cle_outputs 2, got {outputs!r}")
-    return method, members, float(floor), net
+    return method, members, float(floor), float(scale), net
 
 
 def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = None,
@@ -257,7 +265,7 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     if problem is not None:
         raise DescriptorMismatchError(f"the CPM in {model_dir} does not fit this system: "
                                       f"{problem}")
-    _, members, floor, cle_class = _uncertainty(sidecar, json_path)
+    _, members, floor, scale, cle_class = _uncertainty(sidecar, json_path)
     try:
         cles = [cle_class(**sizes) for _ in range(members)]
         cte = ContactTypeEstimator(**sizes)
@@ -270,6 +278,6 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     try:
         return CpmModel(cle=cles[0], cte=cte, input_scaler=input_scaler, l_scaler=l_scaler,
                         descriptor=descriptor, class_names=class_names, metadata=metadata,
-                        cle_members=tuple(cles[1:]), sigma_floor=floor)
+                        cle_members=tuple(cles[1:]), sigma_floor=floor, sigma_scale=scale)
     except ValueError as error:
         raise CheckpointError(f"{json_path} is inconsistent: {error}") from None

@@ -186,7 +186,10 @@ class CpmModel:
     cle_members: tuple = ()
     """The ensemble's further CLEs, of `cle`'s class and sizes; empty without an ensemble."""
     sigma_floor: float = 0.0
-    """σ_l floor (m), added in quadrature: σ = sqrt(σ_net² + floor²)."""
+    """σ_l floor (m), added in quadrature: σ = sqrt((scale σ_net)² + floor²)."""
+    sigma_scale: float = 1.0
+    """Calibration factor of the networks' σ_net (> 0; 1 as trained), fitted after training on
+    validation windows (`drake_push.perception.recalibration`)."""
 
     def __post_init__(self):
         self.cle_members = tuple(self.cle_members)
@@ -203,6 +206,10 @@ class CpmModel:
                 or not math.isfinite(floor) or floor < 0:
             raise ValueError(f"CpmModel.sigma_floor must be a finite number >= 0 (m), got "
                              f"{floor!r}")
+        scale = self.sigma_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
+                or not math.isfinite(scale) or scale <= 0:
+            raise ValueError(f"CpmModel.sigma_scale must be a finite number > 0, got {scale!r}")
         if self.input_scaler.num_features != self.descriptor.S:
             raise ValueError(f"CpmModel: input scaler has {self.input_scaler.num_features} "
                              f"features, the descriptor S = {self.descriptor.S}")
@@ -327,8 +334,8 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
 
     l̂ is the CLE's output, for an ensemble the members' mean; σ_l the standard deviation of
     the Gaussian mixture of the members (`mixture_moments`: their spread, plus the variance
-    head's variance when they have one), unscaled to metres, with `model.sigma_floor` added in
-    quadrature. σ_l describes l̂ also where the type is none. It is NaN for a model without
+    head's variance when they have one), unscaled to metres, times `model.sigma_scale`, with
+    `model.sigma_floor` added in quadrature. σ_l describes l̂ also where the type is none. It is NaN for a model without
     uncertainty ('none'); a non-finite σ_l from the networks (an overflowing log-variance) is
     returned as it is, never replaced. T and S must be the model's (`model.descriptor.window`,
     `.S`) and every value finite, else ValueError. Runs every network under torch.no_grad.
@@ -342,7 +349,8 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     else:
         l_scaled, variance = mixture_moments(means, variances)
         with np.errstate(over="ignore", invalid="ignore"):
-            sigma = np.sqrt(variance * model.l_scaler.scale[0] ** 2 + model.sigma_floor ** 2)
+            sigma = np.sqrt(variance * (model.l_scaler.scale[0] * model.sigma_scale) ** 2
+                            + model.sigma_floor ** 2)
     contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
     l_raw = model.l_scaler.inverse_transform(l_scaled.astype(np.float64))
     if single:

@@ -232,6 +232,16 @@ def descriptor_key(kind: str) -> str:
     return kind if kind.endswith("_descriptor") else f"{kind}_descriptor"
 
 
+def validation_objects(arrays: dict, metadata: dict, key: str) -> np.ndarray | None:
+    """The object of each `key` validation window of a dataset (`load_dataset`'s arrays and
+    metadata), from its trial's source; None when the dataset does not name them."""
+    sources = metadata.get("sources", {}).get("val", [])
+    if f"{key}/trial_val" not in arrays or not sources:
+        return None
+    objects = [source.get("object") or source.get("name", " ?").split()[1] for source in sources]
+    return np.asarray(objects)[arrays[f"{key}/trial_val"]]
+
+
 def train_from_dataset(data, model_dir, descriptor: str = "lidar",
                        config: TrainingConfig | None = None,
                        descriptor_config: DescriptorConfig | None = None,
@@ -276,11 +286,9 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
                                                    for name in ("X", "l", "type")))
             by_descriptor[other_kind] = {k: metrics[k] for k in SUMMARY_METRICS}
     result.metrics["by_descriptor"] = by_descriptor
-    sources = metadata.get("sources", {}).get("val", [])
-    if f"{key}/trial_val" in arrays and sources:
-        objects = [source.get("object") or source.get("name", " ?").split()[1]
-                   for source in sources]
-        X_val, groups = arrays[f"{key}/X_val"], np.asarray(objects)[arrays[f"{key}/trial_val"]]
+    groups = validation_objects(arrays, metadata, key)
+    if groups is not None:
+        X_val = arrays[f"{key}/X_val"]
         _, _, l_raw, sigma = predict_with_uncertainty(result.model, X_val)
         result.metrics["by_object"] = cle_errors_by_group(
             l_raw, arrays[f"{key}/l_val"], arrays[f"{key}/type_val"], groups)

@@ -1,0 +1,135 @@
+"""Calibrating σ_l after training: one factor on the networks' σ, fitted on validation windows.
+
+A CLE trained with the Gaussian NLL (or an ensemble's spread) gives a σ_l whose *ranking* is
+useful but whose size need not be: the shipped `cpm_dagger_sigma` covered its validation
+errors 84 % of the time within 1σ (nominal 68.3 %) and 95 % within 2σ, because the errors are
+heavier-tailed than a Gaussian (models/README.md, "Uncertainty"). `recalibrate` keeps the
+networks and fits one factor s, σ_l = sqrt((s σ_net)² + floor²) (`CpmModel.sigma_scale`), on
+the validation windows with true contact: the s whose 1σ and 2σ coverage are both nearest
+nominal (`calibration.sigma_scale_for_coverage`). It is post-hoc temperature scaling of σ;
+l̂, the type and the CTE are untouched.
+
+So that the validation figure of the calibrated σ is not judged on the windows it was fitted
+on, the fit is also made on the validation trials of even index and judged on the odd ones,
+and the other way round ("cross_fit"); the shipped factor is the one fitted on all of them.
+
+    drake-push calibrate --model runs/pdagger_het --data runs/pdagger/windows.npz \\
+        --out models/cpm_dagger_sigma
+
+A system whose stop rule uses σ (`rps.uncertainty`) keeps its behaviour across a
+recalibration when its σ thresholds are multiplied by s and k_sigma divided by it.
+"""
+
+import copy
+import dataclasses
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from drake_push.perception.calibration import (
+    LEVELS,
+    calibration_report,
+    calibration_summary,
+    plot_reliability,
+    reliability_curve,
+    sigma_scale_for_coverage,
+)
+from drake_push.perception.checkpoint import load_cpm, save_cpm
+from drake_push.perception.dataset import load_dataset
+from drake_push.perception.models import CpmModel, predict_with_uncertainty, require_uncertainty
+from drake_push.perception.training import descriptor_key, resolve_dataset, validation_objects
+
+FIGURE = "calibration.png"
+"""The reliability figure `calibrate_model_dir` writes into the model folder."""
+
+
+def _summary(error, sigma) -> dict:
+    return calibration_summary(error, sigma, np.zeros(len(error)))
+
+
+def recalibrate(model: CpmModel, X, l, kind, trial, groups=None) -> tuple[CpmModel, dict]:
+    """(the model with its `sigma_scale` fitted, the report) on validation windows X (N, T, S)
+    (m) with labels l (m), type and trial index (N,) each; `groups` names each window's object.
+    The report: "sigma_scale", "fitted_on" (windows, trials), "as_trained" and "calibrated"
+    (`calibration_summary` on every contact window), "cross_fit" (the factor fitted on the
+    even / odd trials and the summary on the others) and the two reliability curves. The
+    returned model's metrics["calibration"] is recomputed with the factor."""
+    require_uncertainty(model)
+    kind, trial = np.asarray(kind), np.asarray(trial)
+    if not len(X) == len(l) == len(kind) == len(trial):
+        raise ValueError(f"recalibrate: X, l, type and trial differ in length ({len(X)}, "
+                         f"{len(l)}, {len(kind)}, {len(trial)})")
+    touching = kind > 0
+    if not touching.any():
+        raise ValueError("recalibrate: no validation window has true contact")
+    bare = dataclasses.replace(model, sigma_scale=1.0, sigma_floor=0.0)
+    _, _, l_hat, sigma_net = predict_with_uncertainty(bare, X)
+    error = (l_hat - np.asarray(l, dtype=np.float64))[touching]
+    sigma_net, trials = sigma_net[touching], trial[touching]
+    floor = model.sigma_floor
+
+    def sigma_at(scale, net):
+        return np.sqrt((scale * net) ** 2 + floor ** 2)
+
+    cross_fit = []
+    for parity, name in ((0, "even"), (1, "odd")):
+        fit = trials % 2 == parity
+        if fit.all() or not fit.any():
+            continue
+        scale = sigma_scale_for_coverage(error[fit], sigma_net[fit], floor)
+        cross_fit.append({"fitted_on": f"{name} trials", "sigma_scale": scale,
+                          "judged_on_the_others": _summary(error[~fit],
+                                                           sigma_at(scale, sigma_net[~fit]))})
+    scale = sigma_scale_for_coverage(error, sigma_net, floor)
+    calibrated = dataclasses.replace(model, sigma_scale=scale,
+                                     metadata=copy.deepcopy(model.metadata))
+    report = {"sigma_scale": scale,
+              "fitted_on": {"windows": int(error.size), "trials": int(len(np.unique(trials)))},
+              "as_trained": _summary(error, sigma_at(model.sigma_scale, sigma_net)),
+              "calibrated": _summary(error, sigma_at(scale, sigma_net)),
+              "cross_fit": cross_fit,
+              "reliability": {"levels": list(LEVELS),
+                              "as_trained": reliability_curve(
+                                  error, sigma_at(model.sigma_scale, sigma_net)).tolist(),
+                              "calibrated": reliability_curve(
+                                  error, sigma_at(scale, sigma_net)).tolist()}}
+    _, _, l_raw, sigma = predict_with_uncertainty(calibrated, X)
+    metrics = calibrated.metadata.setdefault("metrics", {})
+    metrics["calibration"] = {"method": calibrated.uncertainty,
+                              **calibration_report(l_raw, sigma, l, kind, groups)}
+    metrics["sigma_calibration"] = report
+    return calibrated, report
+
+
+def calibrate_model_dir(model_dir, data, out_dir, descriptor: str = "lidar",
+                        figure: bool = True) -> dict:
+    """Loads the model of `model_dir`, `recalibrate`s it on the `descriptor` validation windows
+    of the dataset `data` (a file or a folder holding one) and writes it to `out_dir` (may be
+    `model_dir`; its training_curves.png is copied along), with the reliability figure FIGURE
+    unless `figure` is False. Returns the
+    report. A model without σ_l is a ValueError naming its folder."""
+    model = require_uncertainty(load_cpm(model_dir), f"the CPM in {model_dir}")
+    path = resolve_dataset(data)
+    key = descriptor_key(descriptor)
+    arrays, metadata = load_dataset(path)
+    names = [f"{key}/{name}_val" for name in ("X", "l", "type", "trial")]
+    missing = [name for name in names if name not in arrays]
+    if missing:
+        raise ValueError(f"dataset {path} has no {key!r} validation windows to calibrate on "
+                         f"(missing {', '.join(missing)})")
+    X, l, kind, trial = (arrays[name] for name in names)
+    groups = validation_objects(arrays, metadata, key)
+    calibrated, report = recalibrate(model, X, l, kind, trial, groups)
+    report["data"] = {"file": str(path), "key": key}
+    save_cpm(calibrated, out_dir)
+    curves = Path(model_dir) / "training_curves.png"
+    if curves.is_file() and Path(out_dir).resolve() != Path(model_dir).resolve():
+        shutil.copyfile(curves, Path(out_dir) / curves.name)
+    if figure:
+        levels = report["reliability"]["levels"]
+        plot_reliability({"validation windows": {
+            "as trained": (levels, report["reliability"]["as_trained"]),
+            f"σ × {report['sigma_scale']:.3f}": (levels, report["reliability"]["calibrated"])}},
+            Path(out_dir) / FIGURE, title="σ_l before and after calibration")
+    return report
