@@ -1,7 +1,9 @@
 import math
+import warnings
 
 import numpy as np
 import pytest
+import tqdm
 
 from drake_push.control.rps import RpsMode, contact_points_world
 from drake_push.experiments.metrics import mean_abs_l, swept_angle_normalised
@@ -59,12 +61,30 @@ def test_short_trial_succeeds():
     assert summary.real_time_factor > 1.0
 
 
-def test_trial_that_cannot_reach_contact_times_out():
+def test_trial_that_cannot_reach_contact_times_out(capsys, monkeypatch):
     # Pushing to a target behind the start with 5 s: the robot is still approaching.
     config = SystemConfig()
     config.world.placement.gap = 0.2
     config.trial.max_time = 5.0
-    summary = run_trial(config, [-2.0, 0.0]).summary
+    bars = []
+
+    class Bar(tqdm.tqdm):  # shows every update, so any count past the total would warn
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **{**kwargs, "mininterval": 0, "miniters": 1})
+            self.counts = []
+            bars.append(self)
+
+        def update(self, n=1):
+            super().update(n)
+            self.counts.append(self.n)
+
+    monkeypatch.setattr(tqdm, "tqdm", Bar)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # e.g. TqdmWarning "clamping frac to range [0, 1]"
+        summary = run_trial(config, [-2.0, 0.0], progress=True).summary
+    (bar,) = bars
+    assert bar.total == 5.0 and max(bar.counts) <= bar.total
+    assert bar.counts[-1] == pytest.approx(5.0) and "sim s" in capsys.readouterr().err
     assert summary.end_reason == "timeout" and not summary.success
     assert math.isnan(summary.min_distance)
     assert summary.sim_time == pytest.approx(5.0)

@@ -111,8 +111,8 @@ def _progress_bar(limits, progress: bool):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=round(limits.max_time), unit="sim s", desc="simulating", leave=False,
-                bar_format="{desc}: {n:.0f}/{total} sim s |{bar}| {elapsed}<{remaining}")
+    return tqdm(total=float(limits.max_time), unit="sim s", desc="simulating", leave=False,
+                bar_format="{desc}: {n:.0f}/{total:.0f} sim s |{bar}| {elapsed}<{remaining}")
 
 
 def _series(loggers, root, clouds) -> dict[str, np.ndarray]:
@@ -175,8 +175,8 @@ def run_trial(config: SystemConfig, target, system_name: str = "", meshcat=None,
         if reason is not None:
             ending.reason = reason
             return EventStatus.ReachedTermination(diagram, reason)
-        if bar is not None:
-            bar.update(limits.record_period)
+        if bar is not None:  # the simulated time so far, never past the bar's total
+            bar.update(max(0.0, min(t, bar.total) - bar.n))
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
