@@ -1,15 +1,26 @@
 """Cost of one emulated OS0-32 frame, split into the depth renders and the Python that turns them
-into returns, against the implementation before issue 17 on the same renders, in one process.
+into returns, against earlier implementations on the same renders and in a Diagram, in one
+process.
 
 Scene: the paper box 0.15 m ahead of the bumper (as in bench_sensors.py). The renders of one
-frame are taken once; the reference (`reference_scan`: the sampling and point assembly as they
-were) and the current `Lidar.scan` path must give the same returns to the bit, and are then
-timed alternately on those renders, median of `--frames` calls. The renders are timed on their
-own, and one render from the first camera's pose at other image sizes shows how their cost grows
-with the pixel count, which the emulation's resolution fixes. Wall times on a shared
-machine are noisy: compare the ratio.
+frame are taken once; two references and the current `Lidar.scan` path must give the same
+returns to the bit, and are then timed alternately on those renders, median of `--frames`
+calls:
+  - `reference_scan`: the sampling and point assembly before issue 17;
+  - `b524a13_scan` + `b524a13_frame`: the code before the copy-free frame (commit b524a13):
+    returns gathered in two takes and scaled by broadcasting over (N, 3), noise from
+    `rng.normal`, a new PointCloud copied into the state.
+Whole frames (renders + returns + the state's PointCloud) are timed alternately for b524a13 and
+the current code, and so are Diagrams (the plant plus a Lidar of either kind and its
+LidarDescriptor, as bench_sensors.py builds them):
+the wall time per simulated 0.1 s over the plant's alone is the LiDAR's marginal cost per frame
+inside a Diagram (its event, the renderer's pose updates at every plant step, renders, Python).
+The renders are timed on their own; one render from the first camera's pose at other image
+sizes shows how their cost grows with the pixel count, and the issue's leads are timed against
+the default renders: one camera for the whole ROI, and coarser image rows
+(`vertical_pitch_deg`). Wall times on a shared machine are noisy: compare the ratios.
 
-    python benchmarks/bench_lidar_frame.py [--frames 300]
+    python benchmarks/bench_lidar_frame.py [--frames 300] [--rounds 5]
 """
 
 import argparse
@@ -17,11 +28,23 @@ import os
 import statistics
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.geometry import ClippingRange, DepthRenderCamera, RenderCameraCore
+from pydrake.perception import PointCloud
 from pydrake.systems.sensors import CameraInfo
 
-from bench_sensors import build, median_ms
-from drake_push.sensing.lidar_beams import SMOOTH_TOLERANCE, to_point_cloud
+import drake_push.sensing.lidar as lidar_module
+from bench_sensors import build, median_ms, simulated_ms_per_period
+from drake_push.sensing.lidar import Lidar, LidarConfig
+from drake_push.sensing.lidar_beams import (
+    SMOOTH_TOLERANCE,
+    beam_directions,
+    beams_through_box,
+    fill_point_cloud,
+    fit_cameras,
+    sample_beam_ranges,
+    to_point_cloud,
+)
 
 
 def reference_sample_beam_ranges(depth_flat, lookup, interpolation):
@@ -72,6 +95,115 @@ def reference_scan(lidar, depths, rng):
     return points
 
 
+def b524a13_scan(lidar, depths, rng):
+    """`Lidar.scan` at commit b524a13, on given renders."""
+    cfg, lookup = lidar.config, lidar.lookup
+    flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
+        [d.ravel() for d in depths])
+    ranges, smooth = sample_beam_ranges(flat, lookup, cfg.interpolation)
+    keep = np.isfinite(ranges)
+    for own, use in ((lidar._own_beam, smooth), (lidar._own_pixel, ~smooth)):
+        if own is not None and own.index.size:
+            hit = own.index[own.contains(ranges[own.index]) & use[own.index]]
+            keep[hit] = False
+    if rng is not None and cfg.range_noise > 0:
+        ranges = ranges + rng.normal(0.0, cfg.range_noise, ranges.shape)
+    with np.errstate(invalid="ignore"):
+        keep &= ranges >= cfg.min_range
+        keep &= ranges <= cfg.max_range
+    k = np.flatnonzero(keep)
+    points = lookup.beam_dir.take(k, axis=0)
+    rough = np.flatnonzero(~smooth.take(k))
+    if rough.size:
+        points[rough] = lookup.pixel_dir.take(k.take(rough), axis=0)
+    points *= ranges.take(k)[:, None]
+    points += lookup.origin
+    return points
+
+
+def b524a13_frame(lidar, query_object, rng, state):
+    """What `Lidar._scan` did per frame at b524a13: render, scan, a new PointCloud set into the
+    (abstract) state."""
+    points = b524a13_scan(lidar, lidar.render_depths(query_object), rng)
+    state.set_value(to_point_cloud(points))
+
+
+def current_frame(lidar, query_object, rng, state):
+    """What `Lidar._scan` does per frame now (the state's cloud filled in place)."""
+    fill_point_cloud(state.get_mutable_value(), lidar.scan(query_object, rng))
+
+
+class B524a13Lidar(Lidar):
+    """A Lidar whose periodic event is the b524a13 one."""
+
+    def _scan(self, context, state):
+        frame = int(context.get_discrete_state(self._frame_state).GetAtIndex(0))
+        state.get_mutable_discrete_state(self._frame_state).SetAtIndex(0, frame + 1)
+        points = b524a13_scan(
+            self, self.render_depths(self.get_query_object_input_port().Eval(context)),
+            self.frame_generator(frame))
+        state.get_mutable_abstract_state(self._cloud_state).set_value(to_point_cloud(points))
+
+
+def diagram_rows(frames: int, rounds: int) -> None:
+    """Marginal wall time per simulated 0.1 s of the plant + a Lidar over the plant alone, for
+    the b524a13 Lidar and the current one, alternating (median of `rounds`)."""
+    plant, _, _ = build(lidar=False, rgbd=False)
+    current, _, _ = build(lidar=True, rgbd=False)
+    lidar_module.Lidar = B524a13Lidar  # add_lidar builds this one
+    try:
+        reference, _, sensors = build(lidar=True, rgbd=False)
+    finally:
+        lidar_module.Lidar = Lidar
+    assert isinstance(sensors.lidar, B524a13Lidar)
+    periods = max(10, frames // 10)
+    walls = {"plant": [], "b524a13": [], "current": []}
+    for _ in range(rounds):
+        for name, diagram in (("plant", plant), ("b524a13", reference), ("current", current)):
+            walls[name].append(simulated_ms_per_period(diagram, periods, rounds=1))
+    plant_ms, ref_ms, cur_ms = (statistics.median(walls[n]) for n in walls)
+    print(f"in a Diagram ({periods} frames x {rounds} rounds, median): plant alone "
+          f"{plant_ms:7.3f} ms per 0.1 s")
+    print(f"  LiDAR marginal per frame, b524a13 {ref_ms - plant_ms:7.3f} ms")
+    print(f"  LiDAR marginal per frame, current {cur_ms - plant_ms:7.3f} ms  "
+          f"{(cur_ms - plant_ms) / (ref_ms - plant_ms):5.2f}x b524a13")
+
+
+def lead_rows(lidar, query_object, frames: int) -> None:
+    """The issue's render leads, timed against the default renders of `lidar`."""
+    cfg = lidar.config
+    default = median_ms(lambda: lidar.render_depths(query_object), frames)
+    print(f"leads, against the default {len(lidar.cameras)} renders ({default:.3f} ms):")
+    # One camera for the ROI's beams (max_sector_deg past the ROI's azimuth span).
+    cov = cfg.coverage
+    dirs_L = beam_directions(cfg.elevations_deg, cfg.columns).reshape(-1, 3)
+    through = beams_through_box(lidar.X_RL.translation(),
+                                dirs_L @ lidar.X_RL.rotation().matrix().T,
+                                [cov.x_min, cov.y_min, cov.z_min],
+                                [cov.x_max, cov.y_max, cov.z_max], cfg.min_range, cfg.max_range)
+    (one,), _ = fit_cameras(dirs_L[through], cfg.pixel_pitch_deg, 179.0)
+    camera = lidar._depth_cameras[0]
+    single = DepthRenderCamera(
+        RenderCameraCore(camera.core().renderer_name(), one.info(), camera.core().clipping(),
+                         camera.core().sensor_pose_in_camera_body()), camera.depth_range())
+    X_PC = cfg.mount.pose().multiply(one.X_LC)
+    ms = median_ms(lambda: query_object.RenderDepthImage(single, lidar._parent_frame_id, X_PC),
+                   frames)
+    pixels = sum(c.width * c.height for c in lidar.cameras)
+    print(f"  one camera for the ROI, {one.width}x{one.height} ({one.width * one.height} px "
+          f"vs {pixels}) {ms:7.3f} ms  {ms / default:5.2f}x")
+    for pitch in (0.75, 1.0):
+        diagram, _, sensors = build(lidar=True, rgbd=False, lidar_config=LidarConfig(
+            vertical_pitch_deg=pitch))
+        other = sensors.lidar
+        qo = other.get_query_object_input_port().Eval(
+            other.GetMyContextFromRoot(diagram.CreateDefaultContext()))
+        ms = median_ms(lambda: other.render_depths(qo), frames)
+        cams = " + ".join(f"{c.width}x{c.height}" for c in other.cameras)
+        print(f"  vertical_pitch_deg {pitch:4.2f}: {cams}         {ms:7.3f} ms  "
+              f"{ms / default:5.2f}x")
+
+
 def current_scan(lidar, depths, rng):
     """`Lidar.scan` on given renders (its render call replaced by them)."""
     render = lidar.render_depths
@@ -85,6 +217,7 @@ def current_scan(lidar, depths, rng):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the Diagram rows")
     args = parser.parse_args()
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     diagram, _, sensors = build(lidar=True, rgbd=False)
@@ -94,24 +227,41 @@ def main() -> None:
     depths = [d.copy() for d in lidar.render_depths(query_object)]
     for seed in range(5):
         a = reference_scan(lidar, depths, np.random.default_rng(seed))
-        b = current_scan(lidar, depths, np.random.default_rng(seed))
-        if not np.array_equal(a, b):
-            raise SystemExit("Lidar.scan differs from the reference on the same renders")
+        b = b524a13_scan(lidar, depths, np.random.default_rng(seed))
+        c = current_scan(lidar, depths, np.random.default_rng(seed))
+        if not (np.array_equal(a, c) and np.array_equal(b, c)):
+            raise SystemExit("Lidar.scan differs from a reference on the same renders")
+        old, new = Value(PointCloud(0)), Value(PointCloud(7))
+        b524a13_frame(lidar, query_object, np.random.default_rng(seed), old)
+        current_frame(lidar, query_object, np.random.default_rng(seed), new)
+        if not np.array_equal(old.get_value().xyzs(), new.get_value().xyzs()):
+            raise SystemExit("the frame's PointCloud differs from b524a13's")
     rng = np.random.default_rng(0)
-    reference, current = [], []
-    for _ in range(3):  # alternate, so machine noise hits both alike
-        reference.append(median_ms(lambda: reference_scan(lidar, depths, rng), args.frames))
-        current.append(median_ms(lambda: current_scan(lidar, depths, rng), args.frames))
-    ref, cur = statistics.median(reference), statistics.median(current)
+    times = {"reference": [], "b524a13": [], "current": []}
+    for _ in range(3):  # alternate, so machine noise hits all alike
+        for name, scan in (("reference", reference_scan), ("b524a13", b524a13_scan),
+                           ("current", current_scan)):
+            times[name].append(median_ms(lambda: scan(lidar, depths, rng), args.frames))
+    ref, old, cur = (statistics.median(times[n]) for n in times)
     renders = median_ms(lambda: lidar.render_depths(query_object), args.frames)
-    frame = median_ms(lambda: to_point_cloud(lidar.scan(query_object, rng)), args.frames)
     pixels = sum(c.width * c.height for c in lidar.cameras)
     print(f"{len(lidar.cameras)} renders, {pixels} pixels, {lidar.lookup.size} beams")
     print(f"renders                         {renders:7.3f} ms")
     print(f"returns from renders, reference {ref:7.3f} ms")
-    print(f"returns from renders, current   {cur:7.3f} ms  {cur / ref:5.2f}x the reference")
-    print(f"whole frame (renders + returns + PointCloud), current {frame:7.3f} ms")
-    print("same returns to the bit: yes")
+    print(f"returns from renders, b524a13   {old:7.3f} ms  {old / ref:5.2f}x the reference")
+    print(f"returns from renders, current   {cur:7.3f} ms  {cur / ref:5.2f}x the reference, "
+          f"{cur / old:5.2f}x b524a13")
+    state = Value(PointCloud(0))
+    frames = {"b524a13": [], "current": []}
+    for _ in range(3):
+        for name, frame in (("b524a13", b524a13_frame), ("current", current_frame)):
+            frames[name].append(median_ms(lambda: frame(lidar, query_object, rng, state),
+                                          args.frames))
+    old, cur = (statistics.median(frames[n]) for n in frames)
+    print(f"whole frame (renders + returns + PointCloud), b524a13 {old:7.3f} ms")
+    print(f"whole frame (renders + returns + PointCloud), current {cur:7.3f} ms  "
+          f"{cur / old:5.2f}x b524a13")
+    print("same returns and clouds to the bit: yes")
     camera, X_PC = lidar._depth_cameras[0], lidar._X_PC[0]
     for width, height in ((16, 16), (155, 171), (310, 342), (620, 342)):
         sized = DepthRenderCamera(
@@ -122,7 +272,9 @@ def main() -> None:
         ms = median_ms(lambda: query_object.RenderDepthImage(sized, lidar._parent_frame_id, X_PC),
                        args.frames)
         label = f"one render, {width}x{height} ({width * height} px)"
-        print(f"{label:<31s} {ms:7.3f} ms")
+        print(f"{label:<31s} {ms:7.3f} ms  {ms / renders:5.2f}x the frame's renders")
+    lead_rows(lidar, query_object, args.frames)
+    diagram_rows(args.frames, args.rounds)
 
 
 if __name__ == "__main__":

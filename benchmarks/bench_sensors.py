@@ -42,6 +42,7 @@ from drake_push.sensing.descriptor_systems import (
     rgbd_edge_points,
     roi_pixels,
 )
+from drake_push.sensing.lidar import LidarConfig
 from drake_push.sensing.lidar_beams import to_point_cloud
 from drake_push.sensing.rendering import robot_boxes
 from drake_push.sensing.rgbd import RgbdCameraConfig
@@ -57,13 +58,14 @@ TWO_PROCESS_SPEEDUP = 1.8
 """Throughput of two processes over one, as measured on a 2-core machine."""
 
 
-def build(lidar: bool, rgbd: bool, **rgbd_overrides):
+def build(lidar: bool, rgbd: bool, lidar_config: LidarConfig | None = None, **rgbd_overrides):
     descriptor = rgbd_overrides.pop("rgbd_descriptor", None)
     builder = DiagramBuilder()
     world = add_world(builder, WorldConfig(placement=ObjectPlacement(gap=0.15)))
     sensors = None
     if lidar or rgbd:
         config = VisualSensorsConfig(lidar_enabled=lidar, rgbd_enabled=rgbd,
+                                     lidar=lidar_config or LidarConfig(),
                                      rgbd=RgbdCameraConfig(**rgbd_overrides))
         if descriptor is not None:
             config = dataclasses.replace(config, rgbd_descriptor=descriptor)

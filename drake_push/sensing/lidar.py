@@ -47,9 +47,9 @@ from drake_push.sensing.lidar_beams import (
     beam_directions,
     beams_through_box,
     build_lookup,
+    fill_point_cloud,
     fit_cameras,
     sample_beam_ranges,
-    to_point_cloud,
 )
 from drake_push.sensing.rendering import (
     RENDERER_NAME,
@@ -327,18 +327,14 @@ class Lidar(LeafSystem):
                 hit = own.index[own.contains(ranges[own.index]) & use[own.index]]
                 keep[hit] = False
         if rng is not None and cfg.range_noise > 0:
-            ranges = ranges + rng.normal(0.0, cfg.range_noise, ranges.shape)
+            # The draws of rng.normal(0, sigma, N), which computes 0 + sigma * z.
+            noise = rng.standard_normal(ranges.shape)
+            noise *= cfg.range_noise
+            ranges += noise  # a new array of sample_beam_ranges
         with np.errstate(invalid="ignore"):
             keep &= ranges >= cfg.min_range
             keep &= ranges <= cfg.max_range
-        k = np.flatnonzero(keep)
-        points = lookup.beam_dir.take(k, axis=0)  # the pixel's own ray where not smooth
-        rough = np.flatnonzero(~smooth.take(k))
-        if rough.size:
-            points[rough] = lookup.pixel_dir.take(k.take(rough), axis=0)
-        points *= ranges.take(k)[:, None]
-        points += lookup.origin
-        return points
+        return lookup.returns(np.flatnonzero(keep), ranges, smooth)
 
     def frame_generator(self, frame: int) -> np.random.Generator:
         """The noise and dropout generator of frame `frame` (a function of `seed` and `frame`
@@ -355,7 +351,8 @@ class Lidar(LeafSystem):
                 state.get_mutable_abstract_state(self._cloud_state).set_value(PointCloud(0))
             return
         points = self.scan(self.get_query_object_input_port().Eval(context), rng)
-        state.get_mutable_abstract_state(self._cloud_state).set_value(to_point_cloud(points))
+        fill_point_cloud(
+            state.get_mutable_abstract_state(self._cloud_state).get_mutable_value(), points)
 
 
 def add_lidar(builder: DiagramBuilder, world: World, config: LidarConfig = LidarConfig(),

@@ -158,6 +158,25 @@ class BeamLookup:
 
     def __post_init__(self):
         self.corner_weight32 = self.corner_weight.astype(np.float32)
+        # (2N, 3): row n is beam n's direction, row N + n its nearest pixel's ray, so a frame
+        # gathers each return's direction in one take (`returns`).
+        self.ray_dir = np.concatenate([self.beam_dir, self.pixel_dir])
+        # (3N,): the origin once per beam, as flattened (N, 3) rows.
+        self.origin_rows = np.tile(self.origin, self.size)
+
+    def returns(self, beams: np.ndarray, ranges: np.ndarray, smooth: np.ndarray
+                ) -> np.ndarray:
+        """(K, 3) points in R (m) of the beams `beams` (K,) at `ranges` (N,) (m) from `origin`:
+        along the beam where `smooth` (N,) holds for it, else along its nearest pixel's ray.
+
+        origin + range * direction, evaluated as such in float64, on the flattened rows (numpy
+        broadcasts over a trailing axis of 3 several times slower)."""
+        points = self.ray_dir.take(np.where(smooth.take(beams), beams, beams + self.size),
+                                   axis=0)
+        flat = points.reshape(-1)
+        flat *= np.repeat(ranges.take(beams), 3)
+        flat += self.origin_rows[:flat.size]
+        return points
 
     @property
     def size(self) -> int:
@@ -224,8 +243,8 @@ def sample_beam_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation
     interpolated (their return lies along the beam; the others' along their nearest pixel's
     ray)."""
     near = depth_flat.take(lookup.pixel_index)
-    with np.errstate(invalid="ignore"):
-        ranges = np.where((near > 0) & (near < np.inf), near * lookup.pixel_scale, np.inf)
+    # No return where the depth is 0 (or NaN); an inf depth gives an inf range by itself.
+    ranges = np.where(near > 0, near * lookup.pixel_scale, np.inf)
     if interpolation != "bilinear":
         return ranges, np.zeros(len(ranges), dtype=bool)
     # One smooth surface around the beam: the inverse depth, which is affine in the pixel
@@ -241,7 +260,7 @@ def sample_beam_ranges(depth_flat: np.ndarray, lookup: BeamLookup, interpolation
         curvature -= inverse[:, 1:-1]
         curvature -= inverse[:, 1:-1]
         np.abs(curvature, out=curvature)
-        level = inverse[:, 1:3].min(axis=(0, 1))
+        level = inverse[:2, 1:3].min(axis=(0, 1))  # the 2 x 2 block (the columns repeat it)
         smooth = level > 0
         smooth &= curvature.max(axis=(0, 1)) <= np.float32(SMOOTH_TOLERANCE) * level
         w = lookup.corner_weight32
@@ -282,3 +301,12 @@ def to_point_cloud(points: np.ndarray) -> PointCloud:
     if len(points):
         cloud.mutable_xyzs()[:] = np.asarray(points, dtype=np.float32).T
     return cloud
+
+
+def fill_point_cloud(cloud: PointCloud, points: np.ndarray) -> None:
+    """Makes `cloud` (xyz only) hold the (N, 3) points, in place: the same float32 values as
+    `to_point_cloud(points)`, without a new cloud. Drake stores xyz as a column-major 3 x N
+    matrix, so its (N, 3) transpose is C-ordered and takes the rows as they are."""
+    cloud.resize(len(points))
+    if len(points):
+        cloud.mutable_xyzs().T[:] = points
