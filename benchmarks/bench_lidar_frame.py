@@ -4,28 +4,31 @@ process.
 
 Scene: the paper box 0.15 m ahead of the bumper (as in bench_sensors.py). The renders of one
 frame are taken once; two references and the current `Lidar.scan` path must give the same
-returns to the bit, and are then timed alternately on those renders, median of `--frames`
-calls:
+returns to the bit:
   - `reference_scan`: the sampling and point assembly before issue 17;
   - `b524a13_scan` + `b524a13_frame`: the code before the copy-free frame (commit b524a13):
     returns gathered in two takes and scaled by broadcasting over (N, 3), noise from
     `rng.normal`, a new PointCloud copied into the state.
-Whole frames (renders + returns + the state's PointCloud) are timed alternately for b524a13 and
-the current code, and so are Diagrams (the plant plus a Lidar of either kind and its
-LidarDescriptor, as bench_sensors.py builds them):
-the wall time per simulated 0.1 s over the plant's alone is the LiDAR's marginal cost per frame
-inside a Diagram (its event, the renderer's pose updates at every plant step, renders, Python).
-The renders are timed on their own; one render from the first camera's pose at other image
-sizes shows how their cost grows with the pixel count, and the issue's leads are timed against
-the default renders: one camera for the whole ROI, and coarser image rows
-(`vertical_pitch_deg`). Wall times on a shared machine are noisy: compare the ratios.
+Every comparison takes its calls in turn, one call at a time (`interleaved_ms`, median of
+`--frames` calls each), so that a change of the machine's load hits all alike: the returns
+from the same renders; whole frames (renders + returns + the state's PointCloud) of b524a13,
+the current code, and the current code with `vertical_pitch_deg` 0.75 (opt-in; the default is
+0.5); one render from the first camera's pose at other image sizes (how the cost grows with the
+pixel count); the issue's render leads (one camera for the whole ROI, coarser image rows)
+against the default renders. Each image size renders in a Context (renderer) of its own. Last,
+Diagrams (the plant plus a Lidar of each kind and its LidarDescriptor, as bench_sensors.py
+builds them) are run in turn: the wall time per simulated 0.1 s over the plant's alone is the
+LiDAR's marginal cost per frame inside a Diagram (its event, the renderer's pose updates at
+every plant step, renders, Python). Wall times on a shared machine are noisy: compare the
+ratios.
 
-    python benchmarks/bench_lidar_frame.py [--frames 300] [--rounds 5]
+    python benchmarks/bench_lidar_frame.py [--frames 300] [--diagram-frames 10] [--rounds 15]
 """
 
 import argparse
 import os
 import statistics
+import time
 
 import numpy as np
 from pydrake.common.value import Value
@@ -34,7 +37,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.sensors import CameraInfo
 
 import drake_push.sensing.lidar as lidar_module
-from bench_sensors import build, median_ms, simulated_ms_per_period
+from bench_sensors import build, simulated_ms_per_period
 from drake_push.sensing.lidar import Lidar, LidarConfig
 from drake_push.sensing.lidar_beams import (
     SMOOTH_TOLERANCE,
@@ -145,35 +148,69 @@ class B524a13Lidar(Lidar):
         state.get_mutable_abstract_state(self._cloud_state).set_value(to_point_cloud(points))
 
 
+def interleaved_ms(calls: dict, repeats: int) -> dict:
+    """Median wall time (ms) of each call in `calls` (name -> function), the calls taken in
+    turn, one at a time, `repeats` times (so a change of the machine's load hits all alike)."""
+    times = {name: [] for name in calls}
+    for fn in calls.values():
+        fn()
+    for _ in range(repeats):
+        for name, fn in calls.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: 1e3 * statistics.median(t) for name, t in times.items()}
+
+
+def query_object_of(lidar, diagram):
+    return lidar.get_query_object_input_port().Eval(
+        lidar.GetMyContextFromRoot(diagram.CreateDefaultContext()))
+
+
+def own_renderer(keep: list):
+    """(lidar, query object) of a new default scene: its own Context, hence its own renderer,
+    whose window keeps one size (a renderer resizes its window for each new image size, about
+    0.1 ms, which calls taken in turn at different sizes would otherwise all pay). The Diagram
+    is appended to `keep`, which must outlive the query object."""
+    diagram, _, sensors = build(lidar=True, rgbd=False)
+    keep.append(diagram)
+    return sensors.lidar, query_object_of(sensors.lidar, diagram)
+
+
 def diagram_rows(frames: int, rounds: int) -> None:
     """Marginal wall time per simulated 0.1 s of the plant + a Lidar over the plant alone, for
-    the b524a13 Lidar and the current one, alternating (median of `rounds`)."""
-    plant, _, _ = build(lidar=False, rgbd=False)
-    current, _, _ = build(lidar=True, rgbd=False)
+    the b524a13 Lidar, the current one and the current one with 0.75 deg rows, taken in turn
+    (median of `rounds` runs of `frames` frames each, after 0.3 s of warm-up); and of the plant
+    with the renderer but no sensor (SceneGraph updates the renderer's poses at every plant
+    step, whether anything renders or not)."""
+    diagrams = {"plant": build(lidar=False, rgbd=False)[0],
+                "the renderer alone (no Lidar)": build(lidar=False, rgbd=False,
+                                                       renderer=True)[0]}
     lidar_module.Lidar = B524a13Lidar  # add_lidar builds this one
     try:
-        reference, _, sensors = build(lidar=True, rgbd=False)
+        diagrams["b524a13"], _, sensors = build(lidar=True, rgbd=False)
     finally:
         lidar_module.Lidar = Lidar
     assert isinstance(sensors.lidar, B524a13Lidar)
-    periods = max(10, frames // 10)
-    walls = {"plant": [], "b524a13": [], "current": []}
+    diagrams["current"] = build(lidar=True, rgbd=False)[0]
+    diagrams["current, vertical_pitch_deg 0.75"] = build(
+        lidar=True, rgbd=False, lidar_config=LidarConfig(vertical_pitch_deg=0.75))[0]
+    walls = {name: [] for name in diagrams}
     for _ in range(rounds):
-        for name, diagram in (("plant", plant), ("b524a13", reference), ("current", current)):
-            walls[name].append(simulated_ms_per_period(diagram, periods, rounds=1))
-    plant_ms, ref_ms, cur_ms = (statistics.median(walls[n]) for n in walls)
-    print(f"in a Diagram ({periods} frames x {rounds} rounds, median): plant alone "
-          f"{plant_ms:7.3f} ms per 0.1 s")
-    print(f"  LiDAR marginal per frame, b524a13 {ref_ms - plant_ms:7.3f} ms")
-    print(f"  LiDAR marginal per frame, current {cur_ms - plant_ms:7.3f} ms  "
-          f"{(cur_ms - plant_ms) / (ref_ms - plant_ms):5.2f}x b524a13")
+        for name, diagram in diagrams.items():
+            walls[name].append(simulated_ms_per_period(diagram, frames, rounds=1))
+    ms = {name: statistics.median(w) for name, w in walls.items()}
+    plant = ms.pop("plant")
+    print(f"in a Diagram ({frames} frames x {rounds} runs each, in turn, median): plant alone "
+          f"{plant:7.3f} ms per 0.1 s; the LiDAR's marginal per frame:")
+    old = ms["b524a13"] - plant
+    for name, value in ms.items():
+        print(f"  {name:<33s} {value - plant:7.3f} ms  {(value - plant) / old:5.2f}x b524a13")
 
 
 def lead_rows(lidar, query_object, frames: int) -> None:
-    """The issue's render leads, timed against the default renders of `lidar`."""
+    """The issue's render leads, timed in turn with the default renders of `lidar`."""
     cfg = lidar.config
-    default = median_ms(lambda: lidar.render_depths(query_object), frames)
-    print(f"leads, against the default {len(lidar.cameras)} renders ({default:.3f} ms):")
     # One camera for the ROI's beams (max_sector_deg past the ROI's azimuth span).
     cov = cfg.coverage
     dirs_L = beam_directions(cfg.elevations_deg, cfg.columns).reshape(-1, 3)
@@ -187,21 +224,26 @@ def lead_rows(lidar, query_object, frames: int) -> None:
         RenderCameraCore(camera.core().renderer_name(), one.info(), camera.core().clipping(),
                          camera.core().sensor_pose_in_camera_body()), camera.depth_range())
     X_PC = cfg.mount.pose().multiply(one.X_LC)
-    ms = median_ms(lambda: query_object.RenderDepthImage(single, lidar._parent_frame_id, X_PC),
-                   frames)
     pixels = sum(c.width * c.height for c in lidar.cameras)
-    print(f"  one camera for the ROI, {one.width}x{one.height} ({one.width * one.height} px "
-          f"vs {pixels}) {ms:7.3f} ms  {ms / default:5.2f}x")
+    keep = []  # the other diagrams stay alive while their query objects are used
+    own, single_qo = own_renderer(keep)
+    calls = {f"default: {len(lidar.cameras)} renders ({pixels} px)":
+             lambda: lidar.render_depths(query_object),
+             f"one camera for the ROI, {one.width}x{one.height} ({one.width * one.height} px)":
+             lambda: single_qo.RenderDepthImage(single, own._parent_frame_id, X_PC)}
     for pitch in (0.75, 1.0):
-        diagram, _, sensors = build(lidar=True, rgbd=False, lidar_config=LidarConfig(
-            vertical_pitch_deg=pitch))
-        other = sensors.lidar
-        qo = other.get_query_object_input_port().Eval(
-            other.GetMyContextFromRoot(diagram.CreateDefaultContext()))
-        ms = median_ms(lambda: other.render_depths(qo), frames)
+        diagram, _, sensors = build(lidar=True, rgbd=False,
+                                    lidar_config=LidarConfig(vertical_pitch_deg=pitch))
+        other, qo = sensors.lidar, query_object_of(sensors.lidar, diagram)
+        keep.append((diagram, qo))
         cams = " + ".join(f"{c.width}x{c.height}" for c in other.cameras)
-        print(f"  vertical_pitch_deg {pitch:4.2f}: {cams}         {ms:7.3f} ms  "
-              f"{ms / default:5.2f}x")
+        calls[f"vertical_pitch_deg {pitch:4.2f}: {cams}"] = \
+            lambda other=other, qo=qo: other.render_depths(qo)
+    ms = interleaved_ms(calls, frames)
+    default = next(iter(ms.values()))
+    print("leads, renders timed in turn with the default ones:")
+    for name, value in ms.items():
+        print(f"  {name:<45s} {value:7.3f} ms  {value / default:5.2f}x")
 
 
 def current_scan(lidar, depths, rng):
@@ -217,13 +259,14 @@ def current_scan(lidar, depths, rng):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--rounds", type=int, default=5, help="rounds of the Diagram rows")
+    parser.add_argument("--diagram-frames", type=int, default=10,
+                        help="frames per Diagram run")
+    parser.add_argument("--rounds", type=int, default=15, help="Diagram runs of each kind")
     args = parser.parse_args()
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     diagram, _, sensors = build(lidar=True, rgbd=False)
     lidar = sensors.lidar
-    context = diagram.CreateDefaultContext()
-    query_object = lidar.get_query_object_input_port().Eval(lidar.GetMyContextFromRoot(context))
+    query_object = query_object_of(lidar, diagram)
     depths = [d.copy() for d in lidar.render_depths(query_object)]
     for seed in range(5):
         a = reference_scan(lidar, depths, np.random.default_rng(seed))
@@ -237,44 +280,57 @@ def main() -> None:
         if not np.array_equal(old.get_value().xyzs(), new.get_value().xyzs()):
             raise SystemExit("the frame's PointCloud differs from b524a13's")
     rng = np.random.default_rng(0)
-    times = {"reference": [], "b524a13": [], "current": []}
-    for _ in range(3):  # alternate, so machine noise hits all alike
-        for name, scan in (("reference", reference_scan), ("b524a13", b524a13_scan),
-                           ("current", current_scan)):
-            times[name].append(median_ms(lambda: scan(lidar, depths, rng), args.frames))
-    ref, old, cur = (statistics.median(times[n]) for n in times)
-    renders = median_ms(lambda: lidar.render_depths(query_object), args.frames)
     pixels = sum(c.width * c.height for c in lidar.cameras)
-    print(f"{len(lidar.cameras)} renders, {pixels} pixels, {lidar.lookup.size} beams")
-    print(f"renders                         {renders:7.3f} ms")
+    print(f"{len(lidar.cameras)} renders, {pixels} pixels, {lidar.lookup.size} beams; "
+          "same returns and clouds to the bit: yes")
+    ms = interleaved_ms({"reference": lambda: reference_scan(lidar, depths, rng),
+                         "b524a13": lambda: b524a13_scan(lidar, depths, rng),
+                         "current": lambda: current_scan(lidar, depths, rng),
+                         "renders": lambda: lidar.render_depths(query_object)}, args.frames)
+    ref, old, cur = ms["reference"], ms["b524a13"], ms["current"]
+    print(f"renders                         {ms['renders']:7.3f} ms")
     print(f"returns from renders, reference {ref:7.3f} ms")
     print(f"returns from renders, b524a13   {old:7.3f} ms  {old / ref:5.2f}x the reference")
     print(f"returns from renders, current   {cur:7.3f} ms  {cur / ref:5.2f}x the reference, "
           f"{cur / old:5.2f}x b524a13")
+    # Each kind of frame renders in a Context of its own, so that every call switches the
+    # renderer (as in turn they otherwise would only in part).
+    keep = []
+    old_lidar, old_qo = own_renderer(keep)
+    coarse_diagram, _, coarse = build(lidar=True, rgbd=False,
+                                      lidar_config=LidarConfig(vertical_pitch_deg=0.75))
+    coarse = coarse.lidar
+    coarse_qo = query_object_of(coarse, coarse_diagram)
     state = Value(PointCloud(0))
-    frames = {"b524a13": [], "current": []}
-    for _ in range(3):
-        for name, frame in (("b524a13", b524a13_frame), ("current", current_frame)):
-            frames[name].append(median_ms(lambda: frame(lidar, query_object, rng, state),
-                                          args.frames))
-    old, cur = (statistics.median(frames[n]) for n in frames)
-    print(f"whole frame (renders + returns + PointCloud), b524a13 {old:7.3f} ms")
-    print(f"whole frame (renders + returns + PointCloud), current {cur:7.3f} ms  "
-          f"{cur / old:5.2f}x b524a13")
-    print("same returns and clouds to the bit: yes")
+    ms = interleaved_ms({
+        "b524a13": lambda: b524a13_frame(old_lidar, old_qo, rng, state),
+        "current": lambda: current_frame(lidar, query_object, rng, state),
+        "coarse": lambda: current_frame(coarse, coarse_qo, rng, state)}, args.frames)
+    old = ms["b524a13"]
+    print("whole frame (renders + returns + the state's PointCloud), in turn:")
+    print(f"  b524a13                                  {old:7.3f} ms")
+    print(f"  current                                  {ms['current']:7.3f} ms  "
+          f"{ms['current'] / old:5.2f}x b524a13")
+    print(f"  current, vertical_pitch_deg 0.75 (opt-in) {ms['coarse']:7.3f} ms  "
+          f"{ms['coarse'] / old:5.2f}x b524a13")
     camera, X_PC = lidar._depth_cameras[0], lidar._X_PC[0]
+    calls = {"the frame's renders": lambda: lidar.render_depths(query_object)}
     for width, height in ((16, 16), (155, 171), (310, 342), (620, 342)):
         sized = DepthRenderCamera(
             RenderCameraCore(camera.core().renderer_name(),
                              CameraInfo(width, height, 200.0, 200.0, width / 2, height / 2),
                              ClippingRange(0.01, 35.1), camera.core().sensor_pose_in_camera_body()),
             camera.depth_range())
-        ms = median_ms(lambda: query_object.RenderDepthImage(sized, lidar._parent_frame_id, X_PC),
-                       args.frames)
-        label = f"one render, {width}x{height} ({width * height} px)"
-        print(f"{label:<31s} {ms:7.3f} ms  {ms / renders:5.2f}x the frame's renders")
+        other, qo = own_renderer(keep)
+        calls[f"one render, {width}x{height} ({width * height} px)"] = \
+            lambda sized=sized, qo=qo, frame=other._parent_frame_id: qo.RenderDepthImage(
+                sized, frame, X_PC)
+    ms = interleaved_ms(calls, args.frames)
+    renders = ms.pop("the frame's renders")
+    for label, value in ms.items():
+        print(f"{label:<31s} {value:7.3f} ms  {value / renders:5.2f}x the frame's renders")
     lead_rows(lidar, query_object, args.frames)
-    diagram_rows(args.frames, args.rounds)
+    diagram_rows(args.diagram_frames, args.rounds)
 
 
 if __name__ == "__main__":

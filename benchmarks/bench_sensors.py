@@ -44,7 +44,7 @@ from drake_push.sensing.descriptor_systems import (
 )
 from drake_push.sensing.lidar import LidarConfig
 from drake_push.sensing.lidar_beams import to_point_cloud
-from drake_push.sensing.rendering import robot_boxes
+from drake_push.sensing.rendering import add_renderer, robot_boxes
 from drake_push.sensing.rgbd import RgbdCameraConfig
 from drake_push.sensing.segmentation import CameraModel, DepthSegmenter
 from drake_push.sensing.visual import VisualSensorsConfig, add_visual_sensors
@@ -58,11 +58,16 @@ TWO_PROCESS_SPEEDUP = 1.8
 """Throughput of two processes over one, as measured on a 2-core machine."""
 
 
-def build(lidar: bool, rgbd: bool, lidar_config: LidarConfig | None = None, **rgbd_overrides):
+def build(lidar: bool, rgbd: bool, lidar_config: LidarConfig | None = None,
+          renderer: bool = False, **rgbd_overrides):
+    """(diagram, world, sensors) of the bench scene; `renderer` adds the renderer (and its
+    floor) to a world without sensors."""
     descriptor = rgbd_overrides.pop("rgbd_descriptor", None)
     builder = DiagramBuilder()
     world = add_world(builder, WorldConfig(placement=ObjectPlacement(gap=0.15)))
     sensors = None
+    if renderer and not (lidar or rgbd):
+        add_renderer(world)
     if lidar or rgbd:
         config = VisualSensorsConfig(lidar_enabled=lidar, rgbd_enabled=rgbd,
                                      lidar=lidar_config or LidarConfig(),

@@ -259,6 +259,34 @@ def test_vertical_pitch_sets_the_image_rows():
     np.testing.assert_allclose(np.delete(d, np.arange(2, 10)), EMPTY)
 
 
+COARSE_ROWS_SCENES = [(obj, ObjectPlacement(gap=g, yaw_deg=y, lateral=l))
+                      for obj in ("box", "cylinder", "nonuniform_box")
+                      for g, y, l in ((0.15, 0, 0), (0.05, 30, 0), (0.0, -35, 0.1),
+                                      (0.10, 10, -0.1))]
+
+
+def test_coarser_rows_keep_the_descriptor_within_a_bound():
+    """`vertical_pitch_deg: 0.75` (opt-in; 2/3 of the default's image rows, cheaper renders,
+    `benchmarks/bench_lidar_frame.py`) is not bit-identical to the default 0.5 deg, which the
+    shipped CPMs were trained on. Measured on these 12 noise-free scenes: every descriptor
+    column within 1.24 cm of the default's (most within 0.5 cm), and within 2.3 cm of an ideal
+    ray cast, where the default's worst is 3.5 cm (nonuniform box at 30 deg: a sliver of its
+    silhouette)."""
+    worst_default = worst_raycast = worst_raycast_default = 0.0
+    for obj, placement in COARSE_ROWS_SCENES:
+        _, context, world, default = build(obj, placement)
+        _, coarse_context, _, coarse = build(obj, placement, vertical_pitch_deg=0.75)
+        assert [c.height for c in coarse.cameras] == [116, 116]
+        d0 = proximity_descriptor(default.scan(query_object(default, context)))
+        d1 = proximity_descriptor(coarse.scan(query_object(coarse, coarse_context)))
+        ideal = proximity_descriptor(analytic_cloud(default, world))
+        worst_default = max(worst_default, np.abs(d1 - d0).max())
+        worst_raycast = max(worst_raycast, np.abs(d1 - ideal).max())
+        worst_raycast_default = max(worst_raycast_default, np.abs(d0 - ideal).max())
+    assert 0.0 < worst_default <= 0.0125
+    assert worst_raycast <= 0.0235 < worst_raycast_default <= 0.036
+
+
 def test_nearest_interpolation_also_matches_the_box():
     _, context, _, lidar = build(interpolation="nearest")
     d = proximity_descriptor(lidar.scan(query_object(lidar, context)))

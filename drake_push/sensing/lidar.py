@@ -151,7 +151,11 @@ class LidarConfig:
     the 4 x 4 smoothness stencil spans more: at 1.0° the renders have half the rows (~0.4 ms
     less per frame), but the 95th percentile range error doubles (1.6 -> 3.5 mm) and 2 of 14
     test scenes get a descriptor column 3-3.6 cm off an ideal ray cast that 0.5° pixels keep
-    within 1.3 cm (a LiDAR-RGB-D agreement test then fails), so the default keeps 0.5°."""
+    within 1.3 cm (a LiDAR-RGB-D agreement test then fails), so the default keeps 0.5°. 0.75°
+    (opt-in) keeps 2/3 of the rows (0.8-0.9x the renders' time, bench_lidar_frame.py) and the
+    95th percentile range error at 0.9-1.7 mm; its descriptor stays within 1.24 cm of the
+    default's on 12 test scenes (tests/test_lidar.py) and the agreement tests pass, but it is
+    not bit-identical to the default the shipped CPMs were trained on."""
     max_sector_deg: float = 70.0
     """Widest azimuth span that one camera covers (deg); fewer cameras cost less."""
     interpolation: str = "bilinear"
