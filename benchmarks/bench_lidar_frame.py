@@ -22,7 +22,7 @@ LiDAR's marginal cost per frame inside a Diagram (its event, the renderer's pose
 every plant step, renders, Python). Wall times on a shared machine are noisy: compare the
 ratios.
 
-    python benchmarks/bench_lidar_frame.py [--frames 300] [--diagram-frames 10] [--rounds 15]
+    python benchmarks/bench_lidar_frame.py [--frames 300] [--diagram-frames 20] [--rounds 40]
 """
 
 import argparse
@@ -259,9 +259,9 @@ def current_scan(lidar, depths, rng):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--diagram-frames", type=int, default=10,
+    parser.add_argument("--diagram-frames", type=int, default=20,
                         help="frames per Diagram run")
-    parser.add_argument("--rounds", type=int, default=15, help="Diagram runs of each kind")
+    parser.add_argument("--rounds", type=int, default=40, help="Diagram runs of each kind")
     args = parser.parse_args()
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     diagram, _, sensors = build(lidar=True, rgbd=False)
