@@ -47,9 +47,9 @@ from drake_push.sensing.lidar_beams import (
     beam_directions,
     beams_through_box,
     build_lookup,
+    fill_point_cloud,
     fit_cameras,
     sample_beam_ranges,
-    to_point_cloud,
 )
 from drake_push.sensing.rendering import (
     RENDERER_NAME,
@@ -151,7 +151,11 @@ class LidarConfig:
     the 4 x 4 smoothness stencil spans more: at 1.0° the renders have half the rows (~0.4 ms
     less per frame), but the 95th percentile range error doubles (1.6 -> 3.5 mm) and 2 of 14
     test scenes get a descriptor column 3-3.6 cm off an ideal ray cast that 0.5° pixels keep
-    within 1.3 cm (a LiDAR-RGB-D agreement test then fails), so the default keeps 0.5°."""
+    within 1.3 cm (a LiDAR-RGB-D agreement test then fails), so the default keeps 0.5°. 0.75°
+    (opt-in) keeps 2/3 of the rows (0.8-0.9x the renders' time, bench_lidar_frame.py) and the
+    95th percentile range error at 0.9-1.7 mm; its descriptor stays within 1.24 cm of the
+    default's on 12 test scenes (tests/test_lidar.py) and the agreement tests pass, but it is
+    not bit-identical to the default the shipped CPMs were trained on."""
     max_sector_deg: float = 70.0
     """Widest azimuth span that one camera covers (deg); fewer cameras cost less."""
     interpolation: str = "bilinear"
@@ -327,18 +331,14 @@ class Lidar(LeafSystem):
                 hit = own.index[own.contains(ranges[own.index]) & use[own.index]]
                 keep[hit] = False
         if rng is not None and cfg.range_noise > 0:
-            ranges = ranges + rng.normal(0.0, cfg.range_noise, ranges.shape)
+            # The draws of rng.normal(0, sigma, N), which computes 0 + sigma * z.
+            noise = rng.standard_normal(ranges.shape)
+            noise *= cfg.range_noise
+            ranges += noise  # a new array of sample_beam_ranges
         with np.errstate(invalid="ignore"):
             keep &= ranges >= cfg.min_range
             keep &= ranges <= cfg.max_range
-        k = np.flatnonzero(keep)
-        points = lookup.beam_dir.take(k, axis=0)  # the pixel's own ray where not smooth
-        rough = np.flatnonzero(~smooth.take(k))
-        if rough.size:
-            points[rough] = lookup.pixel_dir.take(k.take(rough), axis=0)
-        points *= ranges.take(k)[:, None]
-        points += lookup.origin
-        return points
+        return lookup.returns(np.flatnonzero(keep), ranges, smooth)
 
     def frame_generator(self, frame: int) -> np.random.Generator:
         """The noise and dropout generator of frame `frame` (a function of `seed` and `frame`
@@ -355,7 +355,8 @@ class Lidar(LeafSystem):
                 state.get_mutable_abstract_state(self._cloud_state).set_value(PointCloud(0))
             return
         points = self.scan(self.get_query_object_input_port().Eval(context), rng)
-        state.get_mutable_abstract_state(self._cloud_state).set_value(to_point_cloud(points))
+        fill_point_cloud(
+            state.get_mutable_abstract_state(self._cloud_state).get_mutable_value(), points)
 
 
 def add_lidar(builder: DiagramBuilder, world: World, config: LidarConfig = LidarConfig(),
