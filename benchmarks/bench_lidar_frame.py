@@ -75,12 +75,13 @@ def reference_sample_beam_ranges(depth_flat, lookup, interpolation):
     return np.where(smooth, blended, ranges), smooth
 
 
-def reference_scan(lidar, depths, rng):
-    """`Lidar.scan` before issue 17, on given renders."""
+def _kept_returns(lidar, depths, rng, sampler):
+    """(ranges (N,), smooth (N,), indices of the kept beams) of `Lidar.scan`'s body before
+    issue 17 on given renders, the beams' ranges sampled by `sampler`."""
     cfg, lookup = lidar.config, lidar.lookup
     flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
         [d.ravel() for d in depths])
-    ranges, smooth = reference_sample_beam_ranges(flat, lookup, cfg.interpolation)
+    ranges, smooth = sampler(flat, lookup, cfg.interpolation)
     keep = np.isfinite(ranges)
     for own, use in ((lidar._own_beam, smooth), (lidar._own_pixel, ~smooth)):
         if own is not None and own.index.size:
@@ -91,7 +92,13 @@ def reference_scan(lidar, depths, rng):
     with np.errstate(invalid="ignore"):
         keep &= ranges >= cfg.min_range
         keep &= ranges <= cfg.max_range
-    k = np.flatnonzero(keep)
+    return ranges, smooth, np.flatnonzero(keep)
+
+
+def reference_scan(lidar, depths, rng):
+    """`Lidar.scan` before issue 17, on given renders."""
+    lookup = lidar.lookup
+    ranges, smooth, k = _kept_returns(lidar, depths, rng, reference_sample_beam_ranges)
     points = np.where(smooth[:, None], lookup.beam_dir, lookup.pixel_dir).take(k, axis=0)
     points *= ranges.take(k)[:, None]
     points += lookup.origin
@@ -99,22 +106,10 @@ def reference_scan(lidar, depths, rng):
 
 
 def b524a13_scan(lidar, depths, rng):
-    """`Lidar.scan` at commit b524a13, on given renders."""
-    cfg, lookup = lidar.config, lidar.lookup
-    flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
-        [d.ravel() for d in depths])
-    ranges, smooth = sample_beam_ranges(flat, lookup, cfg.interpolation)
-    keep = np.isfinite(ranges)
-    for own, use in ((lidar._own_beam, smooth), (lidar._own_pixel, ~smooth)):
-        if own is not None and own.index.size:
-            hit = own.index[own.contains(ranges[own.index]) & use[own.index]]
-            keep[hit] = False
-    if rng is not None and cfg.range_noise > 0:
-        ranges = ranges + rng.normal(0.0, cfg.range_noise, ranges.shape)
-    with np.errstate(invalid="ignore"):
-        keep &= ranges >= cfg.min_range
-        keep &= ranges <= cfg.max_range
-    k = np.flatnonzero(keep)
+    """`Lidar.scan` at commit b524a13, on given renders (its beam sampling is today's, which
+    gives the same ranges to the bit)."""
+    lookup = lidar.lookup
+    ranges, smooth, k = _kept_returns(lidar, depths, rng, sample_beam_ranges)
     points = lookup.beam_dir.take(k, axis=0)
     rough = np.flatnonzero(~smooth.take(k))
     if rough.size:
