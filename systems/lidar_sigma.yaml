@@ -21,6 +21,6 @@ rps:
     stall_time: 10.0
   uncertainty:
     enabled: true
-    k_sigma: 1.333211
-    slow_sigma: 0.037503
-    hold_sigma: 0.112510
+    k_sigma: 1.3332110
+    slow_sigma: 0.0375034
+    hold_sigma: 0.1125103

@@ -227,10 +227,16 @@ def test_the_sigma_system_ships_a_model_with_sigma_and_every_rule_on():
     config = load_system_config("lidar_sigma")
     assert config.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger_sigma"
     assert config.rps.stop == StopRule(closest_approach=True, stall_time=10.0)
-    assert config.rps.uncertainty == UncertaintyAwareParams(
-        enabled=True, k_sigma=1.0, slow_sigma=0.05, hold_sigma=0.15)
     system = build_system(config, [2.0, 0.0])   # the station accepts it: the model has σ_l
     assert system.cpm.has_uncertainty
+    # σ_l is calibrated by a factor s; the rule measured on the uncalibrated σ (k 1, slow above
+    # 5 cm, hold above 15 cm) is carried over, so its margins in metres are unchanged
+    scale = system.cpm.model.sigma_scale
+    assert scale == pytest.approx(0.7501, abs=1e-4)
+    rule = config.rps.uncertainty
+    assert rule.enabled
+    assert (rule.k_sigma * scale, rule.slow_sigma / scale, rule.hold_sigma / scale) == \
+        pytest.approx((1.0, 0.05, 0.15), rel=1e-5)
     # the same CTE as cpm_dagger (trained on the same windows): only the CLE differs
     dagger = build_system(load_system_config("lidar_delivery"), [2.0, 0.0])
     for a, b in zip(system.cpm.model.cte.state_dict().values(),
