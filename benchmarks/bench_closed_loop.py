@@ -14,13 +14,21 @@ The memory allocator is the process's: run it as
 `LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python benchmarks/...` to see the
 loop under tcmalloc (benchmarks/bench_allocator.py compares allocators).
 
-    python benchmarks/bench_closed_loop.py [--sim-time 60] [--repeats 3]
+`--baseline DIR` also runs, in the same process and alternating with the others, the closed loop
+with the station's Python systems (skin, RPS, OmniBase, contact-distance monitor) of another
+checkout DIR (e.g. `git worktree add /tmp/before <commit>`), and prints its CPU overhead and the
+loop's CPU time against it: a change to those systems measured without a second process.
+
+    python benchmarks/bench_closed_loop.py [--sim-time 60] [--repeats 3] [--baseline DIR]
 """
 
 import argparse
+import contextlib
+import importlib.util
 import os
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -28,6 +36,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_push.station import builder as station_builder
 from drake_push.station.builder import build_system
 from drake_push.station.config import SystemConfig
 from drake_push.experiments.trial import configure
@@ -55,6 +64,46 @@ def recorded_command(config: SystemConfig, sim_time: float) -> PiecewisePolynomi
 
 def closed_loop(config: SystemConfig, _command) -> Simulator:
     return Simulator(build_system(config, [2.0, 2.0]).diagram)
+
+
+BASELINE_SYSTEMS = {"TactileSkin": "sensing/tactile.py",
+                    "ReactivePushingController": "control/rps.py",
+                    "OmniBase": "sim/omni_base.py",
+                    "ContactDistanceMonitor": "station/monitor.py"}
+"""The builder's Python systems a `--baseline` checkout supplies, and their files in it."""
+
+
+def baseline_systems(tree: Path) -> dict:
+    """The classes of BASELINE_SYSTEMS loaded from the checkout `tree` as modules of their own
+    (their imports of the rest of drake_push resolve to this checkout)."""
+    classes = {}
+    for name, path in BASELINE_SYSTEMS.items():
+        spec = importlib.util.spec_from_file_location(f"baseline_{name}",
+                                                      tree / "drake_push" / path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        classes[name] = getattr(module, name)
+    return classes
+
+
+@contextlib.contextmanager
+def systems_in_builder(classes: dict):
+    """`build_system` building with `classes` in place of its own, for the block."""
+    own = {name: getattr(station_builder, name) for name in classes}
+    for name, cls in classes.items():
+        setattr(station_builder, name, cls)
+    try:
+        yield
+    finally:
+        for name, cls in own.items():
+            setattr(station_builder, name, cls)
+
+
+def baseline_loop(classes: dict):
+    def make(config: SystemConfig, command) -> Simulator:
+        with systems_in_builder(classes):
+            return closed_loop(config, command)
+    return make
 
 
 def plant_alone(config: SystemConfig, command) -> Simulator:
@@ -98,19 +147,25 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--baseline", type=Path, default=None,
+                        help="a checkout whose Python systems the loop is also timed with")
     args = parser.parse_args()
+    baseline = None if args.baseline is None else baseline_loop(baseline_systems(args.baseline))
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(f"{'object':16s} {'plant RTF':>10s} {'loop RTF':>10s} {'loop/plant':>11s} "
-          f"{'overhead':>9s} {'CPU overhead':>13s} {'skin alone':>11s}")
-    ratios, cpu_ratios, loops = [], [], []
+          f"{'overhead':>9s} {'CPU overhead':>13s} {'skin alone':>11s}"
+          + ("" if baseline is None else f" {'baseline CPU':>13s} {'CPU vs base':>12s}"))
+    ratios, cpu_ratios, loops, base_ratios, versus = [], [], [], [], []
     for name in OBJECTS:
         config = configure(SystemConfig(), name, "mu1")
         command = recorded_command(config, args.sim_time)
-        plant_runs, loop_runs, skin_runs = [], [], []
+        plant_runs, loop_runs, skin_runs, base_runs = [], [], [], []
         for _ in range(args.repeats):
             plant_runs.append(timed(plant_alone, config, command, args.sim_time))
             loop_runs.append(timed(closed_loop, config, command, args.sim_time))
             skin_runs.append(timed(plant_and_skin, config, command, args.sim_time))
+            if baseline is not None:
+                base_runs.append(timed(baseline, config, command, args.sim_time))
         skin_cpu = statistics.median(c for _, c in skin_runs)
         plant, loop = (statistics.median(w for w, _ in runs) for runs in (plant_runs, loop_runs))
         plant_cpu, loop_cpu = (statistics.median(c for _, c in runs)
@@ -118,12 +173,22 @@ def main():
         ratios.append(loop / plant)
         cpu_ratios.append(loop_cpu / plant_cpu)
         loops.append(args.sim_time / loop)
-        print(f"{name:16s} {args.sim_time / plant:10.1f} {args.sim_time / loop:10.1f} "
-              f"{loop / plant:10.3f}x {100 * (loop / plant - 1):8.1f}% "
-              f"{100 * (loop_cpu / plant_cpu - 1):12.1f}% {100 * (skin_cpu / plant_cpu - 1):10.1f}%")
+        line = (f"{name:16s} {args.sim_time / plant:10.1f} {args.sim_time / loop:10.1f} "
+                f"{loop / plant:10.3f}x {100 * (loop / plant - 1):8.1f}% "
+                f"{100 * (loop_cpu / plant_cpu - 1):12.1f}% "
+                f"{100 * (skin_cpu / plant_cpu - 1):10.1f}%")
+        if baseline is not None:
+            base_cpu = statistics.median(c for _, c in base_runs)
+            base_ratios.append(base_cpu / plant_cpu)
+            versus.append(loop_cpu / base_cpu)
+            line += f" {100 * (base_cpu / plant_cpu - 1):12.1f}% {loop_cpu / base_cpu:11.3f}x"
+        print(line)
     print(f"mean cost of skin + RPS + OmniBase: {100 * (np.mean(ratios) - 1):.1f}% of the "
           f"plant's wall time, {100 * (np.mean(cpu_ratios) - 1):.1f}% of its CPU time (goal "
           f"<= 10%); mean closed-loop RTF {np.mean(loops):.1f}x (goal >= 40x)")
+    if baseline is not None:
+        print(f"baseline ({args.baseline}): {100 * (np.mean(base_ratios) - 1):.1f}% of the "
+              f"plant's CPU time; the loop's CPU time is {np.mean(versus):.3f}x the baseline's")
 
 
 if __name__ == "__main__":

@@ -149,6 +149,18 @@ def contact_point_error(base_pose, contact_l: float, target, p: RpsParams) -> np
     return np.asarray(target, dtype=float) - contact_points_world(base_pose, contact_l, p.contact_x)
 
 
+def contact_distance(base_pose: np.ndarray, contact_l: float, target: np.ndarray,
+                     p: RpsParams) -> tuple[np.ndarray, float]:
+    """(d, ‖d‖) of `contact_point_error` for one pose (a (3,) float array, world [x, y, θ]) and
+    one l: the same floating-point operations, without the broadcasting, for the systems that
+    evaluate it at every update."""
+    x, y, theta = base_pose
+    c, s = np.cos(theta), np.sin(theta)
+    d = np.array([target[0] - (x + c * p.contact_x - s * contact_l),
+                  target[1] - (y + s * p.contact_x + c * contact_l)])
+    return d, math.sqrt(d.dot(d))  # np.linalg.norm's sqrt(d·d)
+
+
 def adaptive_rate(l: float, dist: float, p: RpsParams) -> float:
     """Normal-state a_r: (ζ + (η − ζ)/(1 + e^{(β − |l|)k}))·sgn(l) if ‖d‖ > d_th, else 0.
 
@@ -174,16 +186,23 @@ def rps_twist(base_pose, contact_l: float, target, mode: RpsMode, p: RpsParams) 
     σ = max(0, 1 − |l|/l_cr)). γ is clipped to ±gamma_max before tan.
     """
     mode = RpsMode(int(mode))
+    if mode in (RpsMode.STOP, RpsMode.APPROACH, RpsMode.CONTACT_LOST):
+        return _law(None, 0.0, 0.0, contact_l, mode, p)
+    d = contact_point_error(base_pose, contact_l, target, p)
+    return _law(d, float(np.linalg.norm(d)), float(base_pose[2]), contact_l, mode, p)
+
+
+def _law(d, dist: float, theta: float, contact_l: float, mode: RpsMode,
+         p: RpsParams) -> np.ndarray:
+    """`rps_twist` given the contact point's error d (world, m), ‖d‖ and the yaw θ (rad)."""
     if mode == RpsMode.STOP:
         return np.zeros(3)
     if mode == RpsMode.APPROACH:
         return np.array([p.approach_speed, 0.0, 0.0])
     if mode == RpsMode.CONTACT_LOST:
         return np.array([p.creep_speed, 0.0, 0.0])
-    d = contact_point_error(base_pose, contact_l, target, p)
-    dist = float(np.linalg.norm(d))
     v_star = p.k_v * dist
-    tan_gamma = _heading_tan(d, float(base_pose[2]), p)
+    tan_gamma = _heading_tan(d, theta, p)
     if mode == RpsMode.REALIGN:
         a_r = p.a_r_max * float(np.sign(contact_l))
     else:
@@ -312,7 +331,8 @@ class ReactivePushingController(LeafSystem):
         mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
         had_contact = context.get_discrete_state(self._had_contact_index).GetAtIndex(0) > 0.5
 
-        dist = float(np.linalg.norm(contact_point_error(base_pose, contact_l, target, p)))
+        d, dist = contact_distance(base_pose, contact_l, target, p)
+        theta = float(base_pose[2])
         in_contact = int(round(contact_type)) != 0
         if not self._paper_stop and in_contact:
             sigma = 0.0 if self._sigma_input is None else float(self._sigma_input.Eval(context)[0])
@@ -323,18 +343,16 @@ class ReactivePushingController(LeafSystem):
                 p.stop.rise)
             stop = should_stop(dist, closest, p.d_succ, p.stop, sigma, p.uncertainty,
                                stalled_for=t - progress[1])
-            discrete_state.get_mutable_vector(self._progress_index).SetFromVector(progress)
+            discrete_state.set_value(self._progress_index, progress)
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p, stop=stop)
-            twist = rps_twist(base_pose, contact_l, target, mode, p)
+            twist = _law(d, dist, theta, contact_l, mode, p)
             if self._sigma_input is not None:
                 twist = twist * speed_scale(sigma, p.uncertainty)
-            discrete_state.get_mutable_vector(self._closest_index).SetAtIndex(
-                0, min(closest, dist))
+            discrete_state.set_value(self._closest_index, [min(closest, dist)])
         else:
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p)
-            twist = rps_twist(base_pose, contact_l, target, mode, p)
+            twist = _law(d, dist, theta, contact_l, mode, p)
 
-        discrete_state.get_mutable_vector(self._twist_index).SetFromVector(twist)
-        discrete_state.get_mutable_vector(self._mode_index).SetAtIndex(0, float(mode))
-        discrete_state.get_mutable_vector(self._had_contact_index).SetAtIndex(
-            0, float(had_contact or in_contact))
+        discrete_state.set_value(self._twist_index, twist)
+        discrete_state.set_value(self._mode_index, [float(mode)])
+        discrete_state.set_value(self._had_contact_index, [float(had_contact or in_contact)])

@@ -22,23 +22,23 @@ a point sliding along the bumper into a line (docs/results/README.md, "The skin'
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
+from drake_push.sensing.tactile_profile import (  # noqa: F401  (the profile's API, from here too)
+    ContactPatch,
+    ContactType,
+    bin_centres,
+    binned_forces,
+    classify_profile,
+    filter_and_classify,
+    force_weighted_centre,
+)
 from drake_push.sim.world import BUMPER_HALF_WIDTH
 from drake_push.validation import check_positive
-
-
-class ContactType(IntEnum):
-    """The `type` entry of a `contact` vector."""
-
-    NONE = 0
-    POINT = 1
-    LINE = 2
 
 
 @dataclass
@@ -109,108 +109,11 @@ class TactileSkinConfig:
         return 1.0 - math.exp(-self.period / self.filter_time_constant)
 
 
-@dataclass
-class ContactPatch:
-    """Bumper–object contact polygons in the base frame: per polygon its y range and centroid
-    y (m) and its normal force, centroid pressure × area (N)."""
-
-    y_low: np.ndarray
-    y_high: np.ndarray
-    y_centroid: np.ndarray
-    force: np.ndarray
-
-    @staticmethod
-    def empty() -> "ContactPatch":
-        return ContactPatch(*(np.zeros(0) for _ in range(4)))
-
-
-def binned_forces(patch: ContactPatch, bin_size: float = 0.05) -> np.ndarray:
-    """Normal force in each `bin_size`-wide bin along the bumper (N), bin 0 at
-    y = −BUMPER_HALF_WIDTH (the robot's right). Each polygon's force is shared among the bins its
-    y range overlaps, by overlap length. With bin_size = taxel_size these are the taxel forces."""
-    count = int(round(2 * BUMPER_HALF_WIDTH / bin_size))
-    edges = -BUMPER_HALF_WIDTH + bin_size * np.arange(count + 1)
-    low = np.clip(patch.y_low, edges[0], edges[-1])[:, None]
-    high = np.clip(patch.y_high, edges[0], edges[-1])[:, None]
-    overlap = np.clip(np.minimum(high, edges[1:]) - np.maximum(low, edges[:-1]), 0.0, None)
-    span = overlap.sum(axis=1, keepdims=True)
-    share = np.divide(overlap, span, out=np.zeros_like(overlap), where=span > 0)
-    return patch.force @ share
-
-
-def bin_centres(count: int) -> np.ndarray:
-    """Centres (m, in R, right −y to left +y) of `count` equal bins spanning the bumper."""
-    size = 2 * BUMPER_HALF_WIDTH / count
-    return -BUMPER_HALF_WIDTH + size * (np.arange(count) + 0.5)
-
-
-def classify_profile(density: np.ndarray, threshold,
-                     point_width: float = 0.05) -> tuple[ContactType, float]:
-    """The paper's 5 cm rule on a force profile: (type, l) of the region where `density` (N/m,
-    equal bins spanning the bumper from −y to +y) reaches `threshold` (N/m, one value or one per
-    bin). Each boundary is where density − threshold changes sign, linearly interpolated between
-    bin centres (the bumper's ends bound it). A region narrower than `point_width` is a point at
-    its density-weighted mean, a wider one (or several spanning more) a line at the mean of the
-    two boundaries. No bin at its threshold gives (NONE, 0); thresholds must be positive."""
-    threshold = np.broadcast_to(np.asarray(threshold, dtype=float), np.shape(density))
-    if not np.all(threshold > 0):
-        raise ValueError(f"the contact threshold must be a positive density (N/m), got "
-                         f"{threshold.min()!r}")
-    excess = density - threshold
-    active = np.flatnonzero(excess >= 0)
-    if active.size == 0:
-        return ContactType.NONE, 0.0
-    centres = bin_centres(len(density))
-
-    def boundary(inside: int, outside: int) -> float:
-        if outside < 0 or outside >= len(density):
-            return math.copysign(BUMPER_HALF_WIDTH, outside - inside)
-        fraction = excess[inside] / (excess[inside] - excess[outside])
-        return float(centres[inside] + fraction * (centres[outside] - centres[inside]))
-
-    low, high = boundary(active[0], active[0] - 1), boundary(active[-1], active[-1] + 1)
-    if high - low < point_width:
-        weights = density[active]
-        return ContactType.POINT, float(np.dot(weights, centres[active]) / weights.sum())
-    return ContactType.LINE, 0.5 * (low + high)
-
-
-def force_weighted_centre(profile: np.ndarray, touched: np.ndarray) -> float:
-    """The continuous truth beside the 5 cm rule's label: the force-weighted centre (m, in R,
-    right −y to left +y) of the touched bins of a filtered `profile` (N/m, equal bins spanning
-    the bumper), Σ y_b p_b / Σ p_b over the bins where `touched`; NaN where none is touched.
-
-    For a point contact it is the label's l. For a line it moves with the pressure rather than
-    with the region's extreme boundaries, so where a box face rocks on the compliant bumper it
-    swings from end to end: measured, it flickers as much as the label (models/README.md, "The
-    training target")."""
-    profile = np.asarray(profile, dtype=float)
-    touched = np.asarray(touched, dtype=bool)
-    weights = np.where(touched, profile, 0.0)
-    total = weights.sum()
-    if not touched.any() or not total > 0:
-        return math.nan
-    return float(np.dot(weights, bin_centres(len(profile))) / total)
-
-
-def filter_and_classify(config: TactileSkinConfig, profile: np.ndarray, touched: np.ndarray,
-                        density: np.ndarray):
-    """One skin sample: filters the new force `density` (N/m per bin) into the previous filtered
-    `profile`, thresholds it with hysteresis given the bins `touched` at the previous sample, and
-    applies the 5 cm rule. Returns (profile, touched, type, l)."""
-    profile = profile + config.filter_gain * (density - profile)
-    threshold = max(config.density_threshold, config.relative_threshold * profile.max())
-    threshold = np.where(touched, config.release_fraction * threshold, threshold)
-    kind, l = classify_profile(profile, threshold, config.point_width)
-    return profile, profile >= threshold, kind, l
-
-
 def polygon_members(face_data) -> tuple[np.ndarray, np.ndarray]:
     """Parses a PolygonSurfaceMesh's `face_data()` ([n₀, v…, n₁, v…, …]: each polygon's vertex
     count, then its vertex indices) into (members, offsets): the polygons' vertex indices one
     after the other, and where each polygon's run starts in `members` (for `ufunc.reduceat`)."""
     counts = list(face_data)
-    face_data = np.asarray(counts, dtype=np.intp)
     starts, i, size = [], 0, len(counts)
     while i < size:
         starts.append(i)
@@ -218,11 +121,16 @@ def polygon_members(face_data) -> tuple[np.ndarray, np.ndarray]:
     if i != size:
         raise ValueError(f"face_data must be polygon runs [count, vertex indices...], got a "
                          f"run overrunning its {size} entries")
+    face_data = np.array(counts, dtype=np.intp)
     keep = np.ones(size, dtype=bool)
+    starts = np.array(starts, dtype=np.intp)
     keep[starts] = False
-    offsets = np.zeros(len(starts), dtype=np.intp)
-    np.cumsum(face_data[starts[:-1]], out=offsets[1:])
-    return face_data[keep], offsets
+    # polygon j's run starts after j + 1 counts: at starts[j] + 1 in face_data, starts[j] − j
+    # in members
+    return face_data[keep], starts - np.arange(len(starts), dtype=np.intp)
+
+
+_POINTS = np.dtype((np.float64, 3))
 
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
@@ -232,7 +140,8 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
     its area, exact for the linear pressure field on it.
 
     The mesh is read with one binding call per vertex and three per polygon (pydrake has no bulk
-    accessor for polygon meshes): through `map`, which costs less than a Python loop."""
+    accessor for polygon meshes): through `map` into `np.fromiter`, which costs less than a
+    Python loop and a list."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)
     parts = []
@@ -242,20 +151,23 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
         if not (ids & bumper_ids and ids & object_ids):
             continue
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
-        vertices = np.array(list(map(mesh.vertex, range(mesh.num_vertices()))))
+        count, faces = mesh.num_vertices(), range(mesh.num_faces())
+        vertices = np.fromiter(map(mesh.vertex, range(count)), dtype=_POINTS, count=count)
         vertex_y = -s * (vertices[:, 0] - x) + c * (vertices[:, 1] - y)
         members, offsets = polygon_members(mesh.face_data())
         y_members = vertex_y[members]
-        faces = range(mesh.num_faces())
         centroids = list(map(mesh.element_centroid, faces))
-        force = (np.array(list(map(field.EvaluateCartesian, faces, centroids)))
-                 * np.array(list(map(mesh.area, faces))))
+        force = (np.fromiter(map(field.EvaluateCartesian, faces, centroids), dtype=float,
+                             count=len(faces))
+                 * np.fromiter(map(mesh.area, faces), dtype=float, count=len(faces)))
         centroids = np.array(centroids)
         parts.append((np.minimum.reduceat(y_members, offsets),
                       np.maximum.reduceat(y_members, offsets),
                       -s * (centroids[:, 0] - x) + c * (centroids[:, 1] - y), force))
     if not parts:
         return ContactPatch.empty()
+    if len(parts) == 1:
+        return ContactPatch(*parts[0])
     return ContactPatch(*(np.concatenate(column) for column in zip(*parts)))
 
 
@@ -349,7 +261,7 @@ class TactileSkin(LeafSystem):
         return self._contact_centre_output_port
 
     def _sample(self, context, discrete_state):
-        patch = bumper_patch(self.get_contact_results_input_port().Eval(context), self._bumper_ids,
+        patch = bumper_patch(self._contact_results_input_port.Eval(context), self._bumper_ids,
                              self._object_ids, self._base_pose_input_port.Eval(context))
         config = self._config
         bin_forces = binned_forces(patch, config.profile_resolution)

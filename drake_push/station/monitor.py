@@ -4,7 +4,7 @@ when the controller updates."""
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drake_push.control.rps import RpsParams, contact_point_error
+from drake_push.control.rps import RpsParams, contact_distance
 
 
 class ContactDistanceMonitor(LeafSystem):
@@ -52,7 +52,6 @@ class ContactDistanceMonitor(LeafSystem):
         contact_type, l = self._contact_input_port.Eval(context)
         distance = np.nan
         if contact_type > 0:
-            distance = float(np.linalg.norm(contact_point_error(
-                self._base_pose_input_port.Eval(context), l, self._target_input_port.Eval(context),
-                self._params)))
+            distance = contact_distance(self._base_pose_input_port.Eval(context), l,
+                                        self._target_input_port.Eval(context), self._params)[1]
         discrete_state.set_value(0, [distance])
