@@ -114,30 +114,26 @@ def polygon_members(face_data) -> tuple[np.ndarray, np.ndarray]:
     count, then its vertex indices) into (members, offsets): the polygons' vertex indices one
     after the other, and where each polygon's run starts in `members` (for `ufunc.reduceat`)."""
     counts = list(face_data)
-    starts, i, size = [], 0, len(counts)
-    while i < size:
-        starts.append(i)
+    members, offsets, i, size = [], [], 0, len(counts)
+    while i < size:  # plain lists: a few dozen polygons cost less so than in numpy calls
+        offsets.append(len(members))
+        members += counts[i + 1:i + 1 + counts[i]]
         i += counts[i] + 1
     if i != size:
         raise ValueError(f"face_data must be polygon runs [count, vertex indices...], got a "
                          f"run overrunning its {size} entries")
-    face_data = np.array(counts, dtype=np.intp)
-    keep = np.ones(size, dtype=bool)
-    starts = np.array(starts, dtype=np.intp)
-    keep[starts] = False
-    # polygon j's run starts after j + 1 counts: at starts[j] + 1 in face_data, starts[j] − j
-    # in members
-    return face_data[keep], starts - np.arange(len(starts), dtype=np.intp)
+    return np.array(members, dtype=np.intp), np.array(offsets, dtype=np.intp)
 
 
 _POINTS = np.dtype((np.float64, 3))
 
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
-                 base_pose: np.ndarray) -> ContactPatch:
+                 base_pose: np.ndarray, centroids: bool = True) -> ContactPatch:
     """Collects the bumper–object hydroelastic polygons of `contact_results` in the base frame
     R given the base pose [x, y, θ] in the world. A polygon's force is its centroid pressure ×
-    its area, exact for the linear pressure field on it.
+    its area, exact for the linear pressure field on it. With `centroids` False the patch's
+    y_centroid is left empty (the skin reads only the y ranges and the forces).
 
     The mesh is read with one binding call per vertex and three per polygon (pydrake has no bulk
     accessor for polygon meshes): through `map` into `np.fromiter`, which costs less than a
@@ -156,14 +152,17 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
         vertex_y = -s * (vertices[:, 0] - x) + c * (vertices[:, 1] - y)
         members, offsets = polygon_members(mesh.face_data())
         y_members = vertex_y[members]
-        centroids = list(map(mesh.element_centroid, faces))
-        force = (np.fromiter(map(field.EvaluateCartesian, faces, centroids), dtype=float,
+        points = list(map(mesh.element_centroid, faces))
+        force = (np.fromiter(map(field.EvaluateCartesian, faces, points), dtype=float,
                              count=len(faces))
                  * np.fromiter(map(mesh.area, faces), dtype=float, count=len(faces)))
-        centroids = np.array(centroids)
+        if centroids:
+            points = np.array(points)
+            y_centroid = -s * (points[:, 0] - x) + c * (points[:, 1] - y)
+        else:
+            y_centroid = np.zeros(0)
         parts.append((np.minimum.reduceat(y_members, offsets),
-                      np.maximum.reduceat(y_members, offsets),
-                      -s * (centroids[:, 0] - x) + c * (centroids[:, 1] - y), force))
+                      np.maximum.reduceat(y_members, offsets), y_centroid, force))
     if not parts:
         return ContactPatch.empty()
     if len(parts) == 1:
@@ -262,7 +261,8 @@ class TactileSkin(LeafSystem):
 
     def _sample(self, context, discrete_state):
         patch = bumper_patch(self._contact_results_input_port.Eval(context), self._bumper_ids,
-                             self._object_ids, self._base_pose_input_port.Eval(context))
+                             self._object_ids, self._base_pose_input_port.Eval(context),
+                             centroids=False)
         config = self._config
         bin_forces = binned_forces(patch, config.profile_resolution)
         forces = bin_forces.reshape(config.num_taxels, -1).sum(axis=1)  # bins nest in taxels

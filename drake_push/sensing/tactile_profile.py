@@ -86,6 +86,11 @@ def bin_centres(count: int) -> np.ndarray:
 
 def _excess(density: np.ndarray, threshold) -> np.ndarray:
     """density − threshold (N/m), refusing a threshold that is not positive."""
+    if isinstance(threshold, float):  # the skin's one threshold: no array to check
+        if not threshold > 0:
+            raise ValueError(f"the contact threshold must be a positive density (N/m), got "
+                             f"{threshold!r}")
+        return density - threshold
     threshold = np.asarray(threshold, dtype=float)
     if not np.all(threshold > 0):
         raise ValueError(f"the contact threshold must be a positive density (N/m), got "
