@@ -70,12 +70,17 @@ def binned_forces(patch: ContactPatch, bin_size: float = 0.05) -> np.ndarray:
     if not len(patch.force):
         return np.zeros(count)
     lower, upper = _bin_edges(bin_size, count)
-    low = np.clip(patch.y_low, lower[0], upper[-1])[:, None]
-    high = np.clip(patch.y_high, lower[0], upper[-1])[:, None]
+    # No clip to the bumper's ends: a range past an end overlaps the end bins as the clipped
+    # one does, and max(…, 0) zeroes the bins it misses either way.
+    low, high = np.asarray(patch.y_low)[:, None], np.asarray(patch.y_high)[:, None]
     overlap = np.minimum(high, upper) - np.maximum(low, lower)
     np.maximum(overlap, 0.0, out=overlap)  # what np.clip(overlap, 0.0, None) computes
     span = overlap.sum(axis=1, keepdims=True)
-    share = np.divide(overlap, span, out=np.zeros_like(overlap), where=span > 0)
+    touching = span > 0
+    if touching.all():  # every polygon on the bumper: the plain quotient, in place
+        share = np.divide(overlap, span, out=overlap)
+    else:
+        share = np.divide(overlap, span, out=np.zeros_like(overlap), where=touching)
     return patch.force @ share
 
 
