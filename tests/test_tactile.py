@@ -151,6 +151,33 @@ def test_binned_forces_share_polygon_force_by_overlap():
     np.testing.assert_allclose(fine[66:74], 0.5)
 
 
+def _plain_binned_forces(patch, bin_size):
+    """binned_forces as first written: every range clipped to the bumper, every bin computed."""
+    count = int(round(0.6 / bin_size))
+    edges = -0.3 + bin_size * np.arange(count + 1)
+    low = np.clip(patch.y_low, edges[0], edges[-1])[:, None]
+    high = np.clip(patch.y_high, edges[0], edges[-1])[:, None]
+    overlap = np.clip(np.minimum(high, edges[1:]) - np.maximum(low, edges[:-1]), 0.0, None)
+    span = overlap.sum(axis=1, keepdims=True)
+    share = np.divide(overlap, span, out=np.zeros_like(overlap), where=span > 0)
+    return patch.force @ share
+
+
+def test_binned_forces_are_the_plain_formula_to_the_bit():
+    # The skin's labels, and so a trial's trajectory, depend on the profile to the last bit.
+    rng = np.random.default_rng(0)
+    for case in range(300):
+        n = int(rng.integers(0, 50))
+        centre = rng.uniform(-0.45, 0.45, n)
+        half = rng.choice([0.0, 1e-4, 0.003, 0.01, 0.3], n) * rng.uniform(0, 1, n)
+        low = np.round(centre - half, 3) if case % 3 == 0 else centre - half  # on bin edges
+        polygons = ContactPatch(y_low=low, y_high=centre + half, y_centroid=centre,
+                                force=rng.uniform(-1.0, 50.0, n))
+        for size in (0.005, 0.05):
+            assert (binned_forces(polygons, size).tobytes()
+                    == _plain_binned_forces(polygons, size).tobytes())
+
+
 def test_filter_gain_is_the_first_order_step_response():
     config = TactileSkinConfig(period=0.1, filter_time_constant=0.3)
     assert config.filter_gain == pytest.approx(1 - np.exp(-1 / 3))
