@@ -281,3 +281,19 @@ def test_system_nps_lateral_velocity_is_zero():
     assert update.get_vector(1).GetAtIndex(0) == RpsMode.NORMAL
     assert update.get_vector(0).GetAtIndex(1) == 0.0
     assert update.get_vector(0).GetAtIndex(0) == pytest.approx(0.5)
+
+
+def test_contact_distance_is_contact_point_error_to_the_bit():
+    """`contact_distance` (the controller's and the monitor's per-update path) repeats the
+    formula of `contact_point_error`; it must give the same d and ‖d‖, bit for bit."""
+    from drake_push.control.rps import contact_distance, contact_point_error
+
+    rng = np.random.default_rng(11)
+    p = RpsParams()
+    for _ in range(500):
+        pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
+        l, target = rng.uniform(-0.3, 0.3), rng.uniform(-3, 3, 2)
+        d, dist = contact_distance(pose, l, target, p)
+        expected = contact_point_error(pose, l, target, p)
+        assert np.array_equal(d, expected)
+        assert dist == float(np.linalg.norm(expected))
