@@ -33,7 +33,7 @@ def test_sigma_scale_multiplies_sigma_and_leaves_the_estimate():
     floored = predict_with_uncertainty(with_scale(model, 0.5, floor=0.01), X)[3]
     np.testing.assert_allclose(floored, np.sqrt((0.5 * sigma) ** 2 + 0.01 ** 2), rtol=1e-12)
     for bad in (0.0, -1.0, float("nan"), float("inf"), True):
-        with pytest.raises(ValueError, match="CpmModel.sigma_scale must be a finite number > 0"):
+        with pytest.raises(ValueError, match="CpmModel.sigma_scale must be a positive number"):
             with_scale(model, bad)
 
 
@@ -75,7 +75,7 @@ def test_recalibrate_finds_the_factor_and_covers_nominal():
     assert report["sigma_scale"] == pytest.approx(FACTOR, rel=0.03)
     assert calibrated.sigma_scale == report["sigma_scale"] and model.sigma_scale == 1.0
     assert report["fitted_on"] == {"windows": int(np.sum(kind > 0)), "trials": 12}
-    assert report["as_trained"]["coverage_1sigma"] == pytest.approx(0.383, abs=0.02)
+    assert report["before"]["coverage_1sigma"] == pytest.approx(0.383, abs=0.02)
     assert report["calibrated"]["coverage_1sigma"] == pytest.approx(0.683, abs=0.02)
     assert report["calibrated"]["coverage_2sigma"] == pytest.approx(0.954, abs=0.01)
     assert [row["fitted_on"] for row in report["cross_fit"]] == ["even trials", "odd trials"]

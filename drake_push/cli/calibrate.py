@@ -47,7 +47,7 @@ def cmd_calibrate(args) -> int:
     fitted = report["fitted_on"]
     print(f"σ_l scale {report['sigma_scale']:.4f}, fitted on {fitted['windows']} validation "
           f"windows with contact ({fitted['trials']} trials); nominal 68.3 % / 95.4 %")
-    print(f"  as trained: {_coverage(report['as_trained'])}")
+    print(f"  before:     {_coverage(report['before'])}")
     print(f"  calibrated: {_coverage(report['calibrated'])}")
     for row in report["cross_fit"]:
         print(f"  fitted on the {row['fitted_on']} ({row['sigma_scale']:.4f}), judged on the "

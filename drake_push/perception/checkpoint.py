@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_push.io import atomic_path, write_text_atomic
+from drake_push.validation import is_real
 from drake_push.perception.models import (
     CLASS_NAMES,
     UNCERTAINTY_METHODS,
@@ -220,8 +221,7 @@ def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, float
         raise CheckpointError(f"{json_path}: uncertainty.sigma_floor_m is {floor!r}, expected "
                               f"a finite number >= 0 (m)")
     scale = entry.get("sigma_scale", 1.0)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
-            or not math.isfinite(scale) or scale <= 0:
+    if not (is_real(scale) and math.isfinite(scale) and scale > 0):
         raise CheckpointError(f"{json_path}: uncertainty.sigma_scale is {scale!r}, expected "
                               f"a finite number > 0")
     if method == "heteroscedastic" and outputs != 2:

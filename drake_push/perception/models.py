@@ -32,6 +32,7 @@ import numpy as np
 from drake_push.perception.scaler import MinMaxScaler  # also re-exported from here
 from drake_push.sensing.descriptor import DescriptorConfig
 from drake_push.sensing.tactile import ContactType  # imports pydrake, which must precede torch
+from drake_push.validation import check_positive
 
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
@@ -206,10 +207,7 @@ class CpmModel:
                 or not math.isfinite(floor) or floor < 0:
             raise ValueError(f"CpmModel.sigma_floor must be a finite number >= 0 (m), got "
                              f"{floor!r}")
-        scale = self.sigma_scale
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
-                or not math.isfinite(scale) or scale <= 0:
-            raise ValueError(f"CpmModel.sigma_scale must be a finite number > 0, got {scale!r}")
+        check_positive("CpmModel.sigma_scale", self.sigma_scale)
         if self.input_scaler.num_features != self.descriptor.S:
             raise ValueError(f"CpmModel: input scaler has {self.input_scaler.num_features} "
                              f"features, the descriptor S = {self.descriptor.S}")
@@ -335,9 +333,9 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     l̂ is the CLE's output, for an ensemble the members' mean; σ_l the standard deviation of
     the Gaussian mixture of the members (`mixture_moments`: their spread, plus the variance
     head's variance when they have one), unscaled to metres, times `model.sigma_scale`, with
-    `model.sigma_floor` added in quadrature. σ_l describes l̂ also where the type is none. It is NaN for a model without
-    uncertainty ('none'); a non-finite σ_l from the networks (an overflowing log-variance) is
-    returned as it is, never replaced. T and S must be the model's (`model.descriptor.window`,
+    `model.sigma_floor` added in quadrature. σ_l describes l̂ also where the type is none. It
+    is NaN for a model without uncertainty ('none'); a non-finite σ_l from the networks (an
+    overflowing log-variance) is returned as it is, never replaced. T and S must be the model's (`model.descriptor.window`,
     `.S`) and every value finite, else ValueError. Runs every network under torch.no_grad.
     """
     windows, single = _checked_windows(model, windows)

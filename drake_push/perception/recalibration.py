@@ -51,10 +51,11 @@ def _summary(error, sigma) -> dict:
 def recalibrate(model: CpmModel, X, l, kind, trial, groups=None) -> tuple[CpmModel, dict]:
     """(the model with its `sigma_scale` fitted, the report) on validation windows X (N, T, S)
     (m) with labels l (m), type and trial index (N,) each; `groups` names each window's object.
-    The report: "sigma_scale", "fitted_on" (windows, trials), "as_trained" and "calibrated"
-    (`calibration_summary` on every contact window), "cross_fit" (the factor fitted on the
-    even / odd trials and the summary on the others) and the two reliability curves. The
-    returned model's metrics["calibration"] is recomputed with the factor."""
+    The report: "sigma_scale", "fitted_on" (windows, trials), "before" (with the model's own
+    scale, 1 as trained) and "calibrated" (`calibration_summary` on every contact window),
+    "cross_fit" (the factor fitted on the even / odd trials and the summary on the others) and
+    the two reliability curves. The returned model's metrics["calibration"] is recomputed with
+    the factor."""
     require_uncertainty(model)
     kind, trial = np.asarray(kind), np.asarray(trial)
     if not len(X) == len(l) == len(kind) == len(trial):
@@ -64,14 +65,14 @@ def recalibrate(model: CpmModel, X, l, kind, trial, groups=None) -> tuple[CpmMod
     if not touching.any():
         raise ValueError("recalibrate: no validation window has true contact")
     bare = dataclasses.replace(model, sigma_scale=1.0, sigma_floor=0.0)
-    _, _, l_hat, sigma_net = predict_with_uncertainty(bare, X)
-    error = (l_hat - np.asarray(l, dtype=np.float64))[touching]
-    sigma_net, trials = sigma_net[touching], trial[touching]
+    _, _, l_hat, net_all = predict_with_uncertainty(bare, X)
     floor = model.sigma_floor
 
-    def sigma_at(scale, net):
+    def sigma_at(scale, net):  # what predict_with_uncertainty gives with that scale
         return np.sqrt((scale * net) ** 2 + floor ** 2)
 
+    error = (l_hat - np.asarray(l, dtype=np.float64))[touching]
+    sigma_net, trials = net_all[touching], trial[touching]
     cross_fit = []
     for parity, name in ((0, "even"), (1, "odd")):
         fit = trials % 2 == parity
@@ -82,22 +83,19 @@ def recalibrate(model: CpmModel, X, l, kind, trial, groups=None) -> tuple[CpmMod
                           "judged_on_the_others": _summary(error[~fit],
                                                            sigma_at(scale, sigma_net[~fit]))})
     scale = sigma_scale_for_coverage(error, sigma_net, floor)
-    calibrated = dataclasses.replace(model, sigma_scale=scale,
-                                     metadata=copy.deepcopy(model.metadata))
+    before, after = sigma_at(model.sigma_scale, sigma_net), sigma_at(scale, sigma_net)
     report = {"sigma_scale": scale,
               "fitted_on": {"windows": int(error.size), "trials": int(len(np.unique(trials)))},
-              "as_trained": _summary(error, sigma_at(model.sigma_scale, sigma_net)),
-              "calibrated": _summary(error, sigma_at(scale, sigma_net)),
+              "before": _summary(error, before), "calibrated": _summary(error, after),
               "cross_fit": cross_fit,
               "reliability": {"levels": list(LEVELS),
-                              "as_trained": reliability_curve(
-                                  error, sigma_at(model.sigma_scale, sigma_net)).tolist(),
-                              "calibrated": reliability_curve(
-                                  error, sigma_at(scale, sigma_net)).tolist()}}
-    _, _, l_raw, sigma = predict_with_uncertainty(calibrated, X)
+                              "before": reliability_curve(error, before).tolist(),
+                              "calibrated": reliability_curve(error, after).tolist()}}
+    calibrated = dataclasses.replace(model, sigma_scale=scale,
+                                     metadata=copy.deepcopy(model.metadata))
     metrics = calibrated.metadata.setdefault("metrics", {})
-    metrics["calibration"] = {"method": calibrated.uncertainty,
-                              **calibration_report(l_raw, sigma, l, kind, groups)}
+    metrics["calibration"] = {"method": calibrated.uncertainty, **calibration_report(
+        l_hat, sigma_at(scale, net_all), l, kind, groups)}
     metrics["sigma_calibration"] = report
     return calibrated, report
 
@@ -107,8 +105,8 @@ def calibrate_model_dir(model_dir, data, out_dir, descriptor: str = "lidar",
     """Loads the model of `model_dir`, `recalibrate`s it on the `descriptor` validation windows
     of the dataset `data` (a file or a folder holding one) and writes it to `out_dir` (may be
     `model_dir`; its training_curves.png is copied along), with the reliability figure FIGURE
-    unless `figure` is False. Returns the
-    report. A model without σ_l is a ValueError naming its folder."""
+    unless `figure` is False. Returns the report. A model without σ_l is a ValueError naming
+    its folder."""
     model = require_uncertainty(load_cpm(model_dir), f"the CPM in {model_dir}")
     path = resolve_dataset(data)
     key = descriptor_key(descriptor)
@@ -129,7 +127,7 @@ def calibrate_model_dir(model_dir, data, out_dir, descriptor: str = "lidar",
     if figure:
         levels = report["reliability"]["levels"]
         plot_reliability({"validation windows": {
-            "as trained": (levels, report["reliability"]["as_trained"]),
+            f"σ × {model.sigma_scale:.3f} (before)": (levels, report["reliability"]["before"]),
             f"σ × {report['sigma_scale']:.3f}": (levels, report["reliability"]["calibrated"])}},
             Path(out_dir) / FIGURE, title="σ_l before and after calibration")
     return report
