@@ -81,6 +81,30 @@ def test_epoch_subsample_rotates_through_every_window():
     assert [sorted(seen.tolist()) for seen in net.seen] == [[0, 3, 6, 9], [1, 4, 7], [2, 5, 8]]
 
 
+def test_cosine_schedule_runs_from_lr_to_its_final_fraction(monkeypatch):
+    from drake_push.perception.fitting import fit_network, learning_rate
+
+    config = _config(epochs=5, lr=1e-3, lr_schedule="cosine", lr_final_fraction=0.01)
+    # by hand: lr·(f + (1 − f)(1 + cos(π e / 4)) / 2)
+    expected = [1e-3, 1e-3 * (0.01 + 0.99 * (1 + 0.5 ** 0.5) / 2), 1e-3 * (0.01 + 0.99 / 2),
+                1e-3 * (0.01 + 0.99 * (1 - 0.5 ** 0.5) / 2), 1e-5]
+    assert [learning_rate(config, e) for e in range(5)] == pytest.approx(expected, rel=1e-12)
+    assert [learning_rate(_config(epochs=5, lr=2e-3), e) for e in range(5)] == [2e-3] * 5
+    # the optimizer steps at the epoch's rate: one batch per epoch, lr read at each step
+    seen = []
+
+    class Recording(torch.optim.Adam):
+        def step(self, closure=None):
+            seen.append(self.param_groups[0]["lr"])
+            return super().step(closure)
+
+    X, y = torch.zeros(4, 2, 1), torch.zeros(4, 1)
+    monkeypatch.setattr(torch.optim, "Adam", Recording)
+    fit_network(_RecordingNet(), torch.nn.MSELoss(), X, y, X, y,
+                _config(epochs=5, lr=1e-3, lr_schedule="cosine", batch_size=4), "test")
+    assert seen == pytest.approx(expected, rel=1e-12)
+
+
 def test_training_converges_on_a_learnable_dataset(data):
     result = train_cpm(*data, _config())
     m = result.metrics
@@ -222,6 +246,10 @@ def test_bad_inputs_are_named(data):
         train_cpm(X, l, np.zeros_like(kind), Xv, lv, kv, _config(epochs=1))
     with pytest.raises(ValueError, match="TrainingConfig.epochs must be a positive integer"):
         train_cpm(X, l, kind, Xv, lv, kv, _config(epochs=0))
+    with pytest.raises(ValueError, match="lr_schedule must be one of .* got 'step'"):
+        TrainingConfig(lr_schedule="step").validate()
+    with pytest.raises(ValueError, match=r"lr_final_fraction must be a number in \(0, 1\], got 0"):
+        TrainingConfig(lr_schedule="cosine", lr_final_fraction=0).validate()
     with pytest.raises(ValueError, match="cle_windows must be one of"):
         train_cpm(X, l, kind, Xv, lv, kv, _config(cle_windows="some"))
     with pytest.raises(ValueError, match="network_processes must be 1 or 2, got 3"):

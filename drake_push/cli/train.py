@@ -17,7 +17,8 @@ from drake_push.station.config import load_system_config
 
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
 # (≈ 1 s); tests/test_training.py checks that they agree.
-DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "num_threads": 2,
+DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "lr_schedule": "constant",
+            "lr_final_fraction": 0.01, "num_threads": 2,
             "network_processes": 2, "epoch_subsample": 3,
             "cle_windows": "contact", "uncertainty": "none", "ensemble_size": 5,
             "ensemble_member": "plain", "patience": 0, "sigma_floor": 0.0}
@@ -57,6 +58,15 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                        help=f"windows per mini-batch (default: {defaults.batch_size})")
     parser.add_argument("--lr", type=positive_float, default=defaults.lr,
                        help=f"Adam learning rate (default: {defaults.lr:g})")
+    parser.add_argument("--lr-schedule", choices=("constant", "cosine"),
+                       default=defaults.lr_schedule,
+                       help="constant: every epoch at --lr; cosine: from --lr down to "
+                            "--lr-final-fraction times it at the last epoch (default: "
+                            f"{defaults.lr_schedule})")
+    parser.add_argument("--lr-final-fraction", type=positive_float,
+                       default=defaults.lr_final_fraction,
+                       help="the cosine schedule's last learning rate over --lr, in (0, 1] "
+                            f"(default: {defaults.lr_final_fraction:g})")
     parser.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
                        help="torch threads; a run is reproducible for a fixed count, 0 leaves "
                             f"torch's default (default: {defaults.num_threads})")
@@ -98,7 +108,8 @@ def training_config(args):
     from drake_push.perception.training import TrainingConfig
 
     return TrainingConfig(epochs=args.epochs, seed=args.seed, batch_size=args.batch_size,
-                          lr=args.lr, num_threads=args.threads,
+                          lr=args.lr, lr_schedule=args.lr_schedule,
+                          lr_final_fraction=args.lr_final_fraction, num_threads=args.threads,
                           network_processes=args.network_processes,
                           epoch_subsample=args.subsample, cle_windows=args.cle_windows,
                           uncertainty=args.uncertainty, ensemble_size=args.ensemble_size,

@@ -20,6 +20,7 @@ import torch  # noqa: E402  (after pydrake, which drake_push.perception.models i
 from torch import nn  # noqa: E402
 
 CLE_WINDOWS = ("contact", "all")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass
@@ -29,7 +30,13 @@ class TrainingConfig:
     epochs: int = 200
     """Passes over the training windows (the paper's 200)."""
     lr: float = 1e-3
-    """Adam learning rate (the paper's 1e-3)."""
+    """Adam learning rate (the paper's 1e-3); with lr_schedule 'cosine', the first epoch's."""
+    lr_schedule: str = "constant"
+    """'constant' (the paper's) or 'cosine': epoch e of E uses lr·(f + (1 − f)·(1 + cos(π e /
+    (E − 1)))/2) with f = lr_final_fraction, from lr down to f·lr at the last epoch
+    (`learning_rate`)."""
+    lr_final_fraction: float = 0.01
+    """f: the last epoch's learning rate over lr, with lr_schedule 'cosine'."""
     batch_size: int = 256
     """Windows per mini-batch (not published; 256 keeps an epoch of ~10⁵ windows ≈ 10 s)."""
     seed: int = 0
@@ -91,6 +98,14 @@ class TrainingConfig:
         if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) \
                 or not math.isfinite(self.lr) or self.lr <= 0:
             raise ValueError(f"TrainingConfig.lr must be a positive number, got {self.lr!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"TrainingConfig.lr_schedule must be one of {LR_SCHEDULES}, got "
+                             f"{self.lr_schedule!r}")
+        fraction = self.lr_final_fraction
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) \
+                or not 0 < fraction <= 1:
+            raise ValueError(f"TrainingConfig.lr_final_fraction must be a number in (0, 1], "
+                             f"got {fraction!r}")
         if self.cle_windows not in CLE_WINDOWS:
             raise ValueError(f"TrainingConfig.cle_windows must be one of {CLE_WINDOWS}, got "
                              f"{self.cle_windows!r}")
@@ -167,6 +182,14 @@ def exit_torch(saved: TorchSettings) -> None:
     torch.set_num_threads(saved.threads)
 
 
+def learning_rate(config: TrainingConfig, epoch: int) -> float:
+    """The learning rate of 0-based `epoch` under `config.lr_schedule` (see TrainingConfig)."""
+    if config.lr_schedule == "constant" or config.epochs < 2:
+        return config.lr
+    f = config.lr_final_fraction
+    return config.lr * (f + (1 - f) * 0.5 * (1 + math.cos(math.pi * epoch / (config.epochs - 1))))
+
+
 def _mean_loss(net, loss_fn, X, y, batch_size: int = 4096) -> float:
     net.eval()
     total = 0.0
@@ -179,7 +202,8 @@ def _mean_loss(net, loss_fn, X, y, batch_size: int = 4096) -> float:
 
 def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config: TrainingConfig,
                 name: str, val_loss_fn=None, bar_position: int = 0) -> NetworkHistory:
-    """Adam over shuffled mini-batches for `config.epochs` (fewer when `config.patience`
+    """Adam over shuffled mini-batches, at `learning_rate(config, epoch)`, for `config.epochs`
+    (fewer when `config.patience`
     epochs pass without a lower validation loss); loads into `net` the state of the epoch with
     the lowest validation loss (the first such epoch on ties). Tensors are float32 scaled
     inputs and the targets `loss_fn` expects. `val_loss_fn` (default `loss_fn`) is the
@@ -198,6 +222,8 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
                    position=bar_position)
     try:
         for epoch in range(config.epochs):
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(config, epoch)
             net.train()
             subset = np.arange(epoch % k, len(X_train), k)
             if subset.size == 0:  # fewer than k windows

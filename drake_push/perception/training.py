@@ -184,6 +184,9 @@ def train_cpm(X_train, l_train, type_train, X_val, l_val, type_val,
                             cle_loss="Gaussian NLL (mean, log variance) on min-max scaled l")
     elif config.patience:
         settings["patience"] = config.patience
+    if config.lr_schedule != "constant":
+        settings.update(lr_schedule=config.lr_schedule,
+                        lr_final_fraction=config.lr_final_fraction)
     model = CpmModel(cle=fit.cle, cte=cte, input_scaler=input_scaler, l_scaler=l_scaler,
                      descriptor=descriptor, cle_members=fit.members,
                      sigma_floor=float(config.sigma_floor))
