@@ -340,3 +340,11 @@ def test_train_command_arguments():
         parser.parse_args(["train", "--data", "d.npz", "--out", "m", "--epochs", "0"])
     with pytest.raises(SystemExit):
         parser.parse_args(["train", "--out", "m"])
+    from drake_push.cli.train import training_config
+
+    config = training_config(parser.parse_args(["train", "--data", "d.npz", "--out", "m",
+                                                "--lr-schedule", "cosine",
+                                                "--lr-final-fraction", "0.05"]))
+    assert (config.lr_schedule, config.lr_final_fraction) == ("cosine", 0.05)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "--data", "d.npz", "--out", "m", "--lr-schedule", "step"])

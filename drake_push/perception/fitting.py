@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_push.perception.models import UNCERTAINTY_METHODS
+from drake_push.validation import check, check_choice, is_real
 
 import torch  # noqa: E402  (after pydrake, which drake_push.perception.models imports)
 from torch import nn  # noqa: E402
@@ -98,14 +99,10 @@ class TrainingConfig:
         if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) \
                 or not math.isfinite(self.lr) or self.lr <= 0:
             raise ValueError(f"TrainingConfig.lr must be a positive number, got {self.lr!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"TrainingConfig.lr_schedule must be one of {LR_SCHEDULES}, got "
-                             f"{self.lr_schedule!r}")
+        check_choice("TrainingConfig.lr_schedule", self.lr_schedule, LR_SCHEDULES)
         fraction = self.lr_final_fraction
-        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) \
-                or not 0 < fraction <= 1:
-            raise ValueError(f"TrainingConfig.lr_final_fraction must be a number in (0, 1], "
-                             f"got {fraction!r}")
+        check(is_real(fraction) and 0 < fraction <= 1,
+              f"TrainingConfig.lr_final_fraction must be a number in (0, 1], got {fraction!r}")
         if self.cle_windows not in CLE_WINDOWS:
             raise ValueError(f"TrainingConfig.cle_windows must be one of {CLE_WINDOWS}, got "
                              f"{self.cle_windows!r}")
