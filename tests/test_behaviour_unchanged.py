@@ -1,7 +1,12 @@
 """The restructure of the code (issue "Layout a newcomer can change one stage in") must not
 change behaviour: six `drake-push run --json` summaries recorded before anything moved
 (tests/data/behaviour_summaries.json: tactile, lidar and rgbd, box and cylinder, μ1, target
-(1.0, 0.3), 45 s) must come out identical, to the bit, but for the wall-clock figures.
+(1.0, 0.3), 45 s) must come out identical, but for the wall-clock figures: every text, count
+and flag to the letter, every float to 1e-4 relative (or 1e-9 absolute). On the machine that
+recorded them they come out to the bit; on a CPU with other vector units (AVX-512 here, since
+2026-12-21) the floating point of Drake and of the CPM's float32 networks differs, by up to
+5e-6 relative (e.g. a LiDAR l_rmse of 0.00331818 against 0.00331817 m). A change of behaviour
+moves them by far more.
 
 The six cover every end reason a short push can have: the skin reaching the target (success),
 a CPM stopping on its estimate (stopped) and the time limit (timeout).
@@ -37,6 +42,13 @@ def _normalised(summary: dict, keys) -> dict:
             if key not in WALL_CLOCK}
 
 
+def _to_float_tolerance(recorded: dict) -> dict:
+    """The recording with each float as pytest.approx(value, rel=1e-4, abs=1e-9) (see the
+    module's docstring); other values compare exactly."""
+    return {key: (pytest.approx(value, rel=1e-4, abs=1e-9) if isinstance(value, float) else value)
+            for key, value in recorded.items()}
+
+
 def test_the_recording_holds_no_new_field():
     """The new fields are checked for presence only: the recording predates them."""
     assert all(not set(NEW_FIELDS) & set(s) for s in RECORDED.values())
@@ -55,7 +67,7 @@ def test_run_json_summary_is_unchanged(name):
                      "--target", "1.0", "0.3", "--max-time", "45", "--json"])
     assert code == 0
     summary = json.loads(out.getvalue().strip().splitlines()[-1])
-    assert _normalised(summary, RECORDED[name]) == RECORDED[name]
+    assert _normalised(summary, RECORDED[name]) == _to_float_tolerance(RECORDED[name])
     assert set(summary) - set(RECORDED[name]) - set(WALL_CLOCK) == set(NEW_FIELDS)
     if system == "tactile":
         assert summary["l_rmse_centre"] is None  # no estimate where the skin drives

@@ -55,6 +55,10 @@ def test_tactile_tutorial_pushes_the_cylinder(tutorial_runs):
 
 def test_real_data_tutorial_reads_the_fixture_back_as_the_loop_saw_it(tutorial_runs):
     stdout, out = tutorial_runs("tutorial_real_data")
-    assert "type equal in every frame: True | max |l - l_in_loop| = 0.0 m" in stdout
+    # 0.0 on the machine that recorded the fixture; float32 rounding of the LSTMs on a CPU with
+    # other vector units (1.7e-8 m with AVX-512)
+    line = stdout.split("type equal in every frame: ")[1].splitlines()[0]
+    assert line.startswith("True | max |l - l_in_loop| = "), line
+    assert float(line.split("= ")[1].removesuffix(" m")) < 1e-6, line
     assert "same estimates as above: True" in stdout
     assert (out / "tutorial_real_data.png").read_bytes()[:4] == b"\x89PNG"
