@@ -200,11 +200,11 @@ def _mean_loss(net, loss_fn, X, y, batch_size: int = 4096) -> float:
 def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config: TrainingConfig,
                 name: str, val_loss_fn=None, bar_position: int = 0) -> NetworkHistory:
     """Adam over shuffled mini-batches, at `learning_rate(config, epoch)`, for `config.epochs`
-    (fewer when `config.patience`
-    epochs pass without a lower validation loss); loads into `net` the state of the epoch with
-    the lowest validation loss (the first such epoch on ties). Tensors are float32 scaled
-    inputs and the targets `loss_fn` expects. `val_loss_fn` (default `loss_fn`) is the
-    validation loss that selects the epoch; `bar_position` the line of its progress bar."""
+    (fewer when `config.patience` epochs pass without a lower validation loss); loads into `net`
+    the state of the epoch with the lowest validation loss (the first such epoch on ties).
+    Tensors are float32 scaled inputs and the targets `loss_fn` expects. `val_loss_fn`
+    (default `loss_fn`) is the validation loss that selects the epoch; `bar_position` the line
+    of its progress bar."""
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     rng = np.random.default_rng(config.seed)
     history = NetworkHistory()
