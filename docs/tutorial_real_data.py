@@ -106,7 +106,7 @@ for t, kind, l, sigma in rows[-5:]:
 # The in-loop CPM of the simulation saw the same frames; its estimates are in `estimated.csv`
 # (frame j, captured at 0.085 + 0.1 j s, is first used at the record instant 0.1 (j + 1)), the
 # skin's truth in `truth.csv`. Offline and in-loop agree: exactly on the machine that recorded
-# the fixture, to float32 rounding of the networks (≈ 1e-8 m) on a CPU with other vector units:
+# the fixture, to float32 rounding of the networks (≈ 1e-8 m) on another CPU:
 
 # %%
 estimated = np.loadtxt(DATA / "estimated.csv", delimiter=",", skiprows=1)[1:]

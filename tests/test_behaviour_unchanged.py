@@ -3,9 +3,10 @@ change behaviour: six `drake-push run --json` summaries recorded before anything
 (tests/data/behaviour_summaries.json: tactile, lidar and rgbd, box and cylinder, μ1, target
 (1.0, 0.3), 45 s) must come out identical, but for the wall-clock figures: every text, count
 and flag to the letter, every float to 1e-4 relative (or 1e-9 absolute). On the machine that
-recorded them they come out to the bit; on a CPU with other vector units (AVX-512 here, since
-2026-12-21) the floating point of Drake and of the CPM's float32 networks differs, by up to
-5e-6 relative (e.g. a LiDAR l_rmse of 0.00331818 against 0.00331817 m). A change of behaviour
+recorded them they come out to the bit; on another CPU (the session of 2026-12-21 had an AMD
+EPYC with AVX-512; the recording machine's CPU is not known) they differ: the tactile runs by up
+to 3e-14 relative, the CPM-driven ones by up to 4.5e-6 (the float32 networks; e.g. a LiDAR
+l_rmse of 0.00331817 against 0.00331818 m), with the same end reasons. A change of behaviour
 moves them by far more.
 
 The six cover every end reason a short push can have: the skin reaching the target (success),

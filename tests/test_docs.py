@@ -55,8 +55,8 @@ def test_tactile_tutorial_pushes_the_cylinder(tutorial_runs):
 
 def test_real_data_tutorial_reads_the_fixture_back_as_the_loop_saw_it(tutorial_runs):
     stdout, out = tutorial_runs("tutorial_real_data")
-    # 0.0 on the machine that recorded the fixture; float32 rounding of the LSTMs on a CPU with
-    # other vector units (1.7e-8 m with AVX-512)
+    # 0.0 on the machine that recorded the fixture; float32 rounding of the LSTMs on another
+    # CPU (1.7e-8 m on the AVX-512 machine of 2026-12-21)
     line = stdout.split("type equal in every frame: ")[1].splitlines()[0]
     assert line.startswith("True | max |l - l_in_loop| = "), line
     assert float(line.split("= ")[1].removesuffix(" m")) < 1e-6, line

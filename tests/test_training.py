@@ -333,7 +333,7 @@ def test_train_command_arguments():
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True).stdout.strip() == "False"
     parser = argparse.ArgumentParser(prog="drake-push")
-    register_train_command(parser.add_subparsers(dest="command"))
+    train_parser = register_train_command(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["train", "--data", "d.npz", "--out", "m"])
     assert (args.descriptor, args.epochs, args.seed, args.batch_size) == ("lidar", 200, 0, 256)
     with pytest.raises(SystemExit):
@@ -348,3 +348,12 @@ def test_train_command_arguments():
     assert (config.lr_schedule, config.lr_final_fraction) == ("cosine", 0.05)
     with pytest.raises(SystemExit):
         parser.parse_args(["train", "--data", "d.npz", "--out", "m", "--lr-schedule", "step"])
+    # the parser repeats the choices (it must not import torch); they must be the config's
+    from drake_push.perception.fitting import CLE_WINDOWS, LR_SCHEDULES
+    from drake_push.perception.models import UNCERTAINTY_METHODS
+
+    choices = {action.dest: tuple(action.choices)
+               for action in train_parser._actions if action.choices is not None}
+    assert choices["lr_schedule"] == LR_SCHEDULES
+    assert choices["cle_windows"] == CLE_WINDOWS
+    assert choices["uncertainty"] == tuple(UNCERTAINTY_METHODS)
