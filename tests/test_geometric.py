@@ -12,7 +12,12 @@ from drake_push.perception.geometric import (
     geometric_contact,
     geometric_estimate,
 )
-from drake_push.sensing.descriptor import DescriptorConfig, proximity_descriptor
+from drake_push.sensing.descriptor import (
+    DescriptorConfig,
+    descriptor_norms,
+    proximity_descriptor,
+    proximity_vectors,
+)
 from drake_push.sensing.tactile import ContactType
 
 CFG = DescriptorConfig()
@@ -26,10 +31,14 @@ def _surface(x_of_y, y_low=-0.30, y_high=0.30, step=0.002):
     return np.array([[xi, yi, z] for xi, yi in zip(x[keep], y[keep]) for z in (-0.2, 0.0, 0.2)])
 
 
+def _empty_end_x():
+    return np.full(CFG.S, CFG.x_max)
+
+
 def test_a_flat_face_on_the_bumper_is_a_line_at_its_middle():
     # A box face 5 mm in front of the bumper, covering y in [-0.2, 0.1): columns 2..7.
     cloud = _surface(lambda y: np.full_like(y, 0.305), -0.2, 0.1)
-    kind, l = geometric_contact(proximity_descriptor(cloud, CFG), CFG)
+    kind, l = geometric_contact(proximity_vectors(cloud, CFG), CFG)
     assert kind == ContactType.LINE
     # Extreme columns 2 and 7 are centred at -0.175 and 0.075 m: the midpoint is -0.05 m.
     assert l == pytest.approx(-0.05)
@@ -37,52 +46,103 @@ def test_a_flat_face_on_the_bumper_is_a_line_at_its_middle():
 
 def test_a_45_degree_corner_is_a_point_at_its_column():
     # Corner at y = 0.125 (the centre of column 8): x = 0.30 + |y - 0.125|. Column 8's nearest
-    # points lie in the first cell (norm ~0); columns 7 and 9 start 2.5 cm back (cell 1, norm
-    # 0.0225 m > 0.015 m).
+    # points are those of the first cell (x < 0.32, |y - 0.125| < 0.02), mean x 0.31; columns
+    # 7 and 9 start 2.5 cm back (cell 1).
     cloud = _surface(lambda y: 0.30 + np.abs(y - 0.125))
-    descriptor = proximity_descriptor(cloud, CFG)
-    assert descriptor[8] < 0.01 and descriptor[7] > 0.02 and descriptor[9] > 0.02
-    contact, probabilities = geometric_estimate(descriptor, CFG)
+    end_x = proximity_vectors(cloud, CFG)
+    assert end_x[8] == pytest.approx(0.31, abs=1e-3)
+    assert end_x[7] > 0.32 and end_x[9] > 0.32
+    contact, probabilities = geometric_estimate(end_x, CFG)
     assert contact.tolist() == pytest.approx([float(ContactType.POINT), 0.125])
     assert probabilities.tolist() == [0.0, 1.0, 0.0]
 
 
+def test_a_slanted_face_touches_at_its_near_end_which_the_norm_hides():
+    # A face yawed by 1.2°: x = 0.3030 at column 0's centre (the right end), rising 1.05 mm per
+    # 5 cm column to 0.3146 at column 11. The norm |x - 0.31| folds it: column 0 reads 7.0 mm,
+    # column 11 4.6 mm, so by the norm the far end looks nearer than the end that presses.
+    cloud = _surface(lambda y: 0.3025 + (y + 0.30) * 0.021)
+    end_x = proximity_vectors(cloud, CFG)
+    norms = descriptor_norms(end_x, CFG)
+    assert norms[0] == pytest.approx(0.00698, abs=1e-4)
+    assert norms[11] == pytest.approx(0.00458, abs=1e-4)
+    # Gaps 3.0, 4.1, 5.1 ... mm: with the 5 mm tolerance the columns with gaps up to 8.0 mm
+    # touch (3.0 + 4 x 1.05 = 7.2 mm): columns 0..4, a line centred at -0.175 m.
+    kind, l = geometric_contact(end_x, CFG)
+    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.175))
+    # With a 1 mm tolerance only column 0, the near end, touches: a point at -0.275 m.
+    kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.001))
+    assert (kind, l) == (ContactType.POINT, pytest.approx(-0.275))
+    # The old reading of the norms (every column within 1.5 cm of the first cell's centre)
+    # called the whole bumper a line at its middle.
+    assert np.all(norms <= 0.015)
+
+
 def test_an_object_short_of_the_bumper_is_no_contact():
     cloud = _surface(lambda y: np.full_like(y, 0.36), -0.2, 0.2)  # 6 cm in front of the face
-    assert geometric_contact(proximity_descriptor(cloud, CFG), CFG) == (ContactType.NONE, 0.0)
-    assert geometric_contact(CFG.empty_descriptor(), CFG) == (ContactType.NONE, 0.0)
+    assert geometric_contact(proximity_vectors(cloud, CFG), CFG) == (ContactType.NONE, 0.0)
+    assert geometric_contact(_empty_end_x(), CFG) == (ContactType.NONE, 0.0)
 
 
-def test_the_contact_distance_decides_which_columns_touch():
-    descriptor = CFG.empty_descriptor()
-    descriptor[[3, 4]] = 0.005   # two columns at the face
-    descriptor[5] = 0.03         # one 3 cm back
-    kind, l = geometric_contact(descriptor, CFG)
-    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.10))  # columns 3, 4: -0.125, -0.075
-    kind, l = geometric_contact(descriptor, CFG, GeometricEstimatorConfig(contact_distance=0.035))
-    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.075))  # columns 3..5: to -0.025
+def test_the_contact_distance_and_tolerance_decide_which_columns_touch():
+    end_x = _empty_end_x()
+    end_x[[3, 4]] = 0.305   # two columns 5 mm in front of the face
+    end_x[5] = 0.309        # one 9 mm out: within 5 mm of the nearest
+    end_x[6] = 0.318        # one 18 mm out
+    kind, l = geometric_contact(end_x, CFG)
+    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.075))  # columns 3..5: -0.125..-0.025
+    kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.015))
+    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.05))   # columns 3..6: to 0.025
+    kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(contact_distance=0.008,
+                                                                     tolerance=0.015))
+    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.10))   # columns 3, 4 only
+    kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(contact_distance=0.004))
+    assert (kind, l) == (ContactType.NONE, 0.0)
 
 
 @pytest.mark.parametrize("bad", [np.zeros(11), np.full(12, np.nan)])
-def test_bad_descriptors_are_refused(bad):
-    with pytest.raises(ValueError, match="descriptor must be 12 finite norms"):
+def test_bad_end_x_are_refused(bad):
+    with pytest.raises(ValueError, match="end_x must be 12 finite x values"):
         geometric_contact(bad, CFG)
 
 
 def test_bad_parameters_are_named():
     with pytest.raises(ValueError, match="geometric.contact_distance must be a positive number"):
         GeometricContactEstimator(params=GeometricEstimatorConfig(contact_distance=-1.0))
+    with pytest.raises(ValueError, match="geometric.tolerance must be"):
+        GeometricContactEstimator(params=GeometricEstimatorConfig(tolerance=-0.001))
     with pytest.raises(ValueError, match="columns spanning the bumper"):
         geometric_contact(np.zeros(8), DescriptorConfig(y_min=-0.2, y_max=0.2))
 
 
-def test_the_system_updates_at_its_period_from_the_newest_descriptor():
-    descriptor = CFG.empty_descriptor()
-    descriptor[8] = 0.0
+def test_the_lidar_descriptor_system_gives_the_ends_it_takes_the_norms_of():
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    from drake_push.sensing.descriptor_systems import LidarDescriptor
+
+    points = _surface(lambda y: 0.3025 + (y + 0.30) * 0.021)
+    cloud = PointCloud(len(points), Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = points.T
+    system = LidarDescriptor(CFG)
+    context = system.CreateDefaultContext()
+    system.get_point_cloud_input_port().FixValue(context, cloud)
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.01)
+    end_x = system.get_proximity_end_x_output_port().Eval(context)
+    descriptor = system.get_descriptor_output_port().Eval(context)
+    assert end_x.tolist() == pytest.approx(proximity_vectors(points.astype(np.float32), CFG).tolist())
+    assert descriptor.tolist() == pytest.approx(np.abs(end_x - CFG.start_x).tolist())
+    assert descriptor.tolist() == pytest.approx(
+        proximity_descriptor(points.astype(np.float32), CFG).tolist())
+
+
+def test_the_system_updates_at_its_period_from_the_newest_frame():
+    end_x = _empty_end_x()
+    end_x[8] = 0.302
     builder = DiagramBuilder()
-    source = builder.AddSystem(ConstantVectorSource(descriptor))
+    source = builder.AddSystem(ConstantVectorSource(end_x))
     estimator = builder.AddSystem(GeometricContactEstimator(CFG, period=0.1, offset=0.05))
-    builder.Connect(source.get_output_port(), estimator.get_descriptor_input_port())
+    builder.Connect(source.get_output_port(), estimator.get_proximity_end_x_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = estimator.GetMyContextFromRoot(simulator.get_mutable_context())

@@ -43,6 +43,7 @@ SERIES_PORTS = {"base_pose": "base_pose", "object_pose": "object_pose",
                 "normal_force": "normal_force",
                 "twist": "twist", "rps_mode": "rps_mode", "contact_distance": "contact_distance",
                 "lidar_descriptor": "lidar_descriptor", "rgbd_descriptor": "rgbd_descriptor",
+                "lidar_end_x": "lidar_end_x", "rgbd_end_x": "rgbd_end_x",
                 "estimated_contact": "estimated_contact",
                 "contact_probabilities": "contact_probabilities",
                 "contact_sigma": "contact_sigma"}

@@ -1,19 +1,27 @@
-"""A geometric, model-free contact estimator: the proximity descriptor read with the paper's 5 cm
-rule, no learning.
+"""A geometric, model-free contact estimator: the proximity vectors' ends read with the paper's
+5 cm rule, no learning.
 
-A descriptor column whose norm (the distance, m, from the centre of the ROI's first cell row to
-the nearest points the sensor sees in that 5 cm column) is at most `contact_distance` is taken
-as touching the bumper. The touching columns are read with the skin's 5 cm rule
-(docs/paper.md §1.4) at the columns' resolution: touching columns whose centres lie less
-than `point_width` apart (one column, for 5 cm columns) are a point at their mean centre; a wider
-set is a line at the midpoint of its two extreme columns. (The skin interpolates each boundary
-between its 5 mm bins; between 5 cm columns that would make a single touching column up to
-10 cm wide.) It is the baseline that tells how much the learned CPM adds (the report's
-"geometric estimator" row) and a controller option that needs no trained model.
+It reads the descriptor before its norm: per 5 cm column s, the x in R of the proximity vector's
+end (`drake_push.sensing.descriptor.proximity_vectors`; the LiDAR's mean x of the nearest
+occupied cell), so gap_s = end_x_s − x_min is how far in front of the bumper face the nearest
+points of that column lie (m). The norm the CPM reads folds the first cell's front half onto its
+back half (a point 4 mm in front of the face reads as one 16 mm out), which hides the side of a
+slanted face that presses on the bumper (docs/index.md, "The geometric estimator").
+
+The touching columns are those whose gap is at most `contact_distance` and within `tolerance`
+of the smallest gap (the part of the object nearest the face is the part that presses: a face
+yawed by a few degrees touches at its near end, not along the whole bumper). They are read with
+the skin's 5 cm rule (docs/paper.md §1.4) at the columns' resolution: touching columns whose
+centres lie less than `point_width` apart (one column, for 5 cm columns) are a point at their
+mean centre; a wider set is a line at the midpoint of its two extreme columns. (The skin
+interpolates each boundary between its 5 mm bins; between 5 cm columns that would make a single
+touching column up to 10 cm wide.) It is the baseline that tells how much the learned CPM adds
+(the report's "geometric estimator" row) and a controller option that needs no trained model
+and no training shapes.
 
 Its resolution is the descriptor's: l is quantised to the 5 cm columns for a point contact,
 and a rounded object touching the bumper (a cylinder) brings its neighbouring columns within a
-few centimetres of the face, so a tight `contact_distance` is needed to keep it a point.
+few millimetres of the face, so a tight `tolerance` is needed to keep it a point.
 """
 
 import math
@@ -32,15 +40,17 @@ from drake_push.validation import check_non_negative, check_positive
 class GeometricEstimatorConfig:
     """Parameters of the geometric estimator (m)."""
 
-    contact_distance: float = 0.015
-    """A column whose descriptor norm is at most this is touching (m). The norm of a point at the
-    bumper face is 0.01 m (the first cell's centre is 1 cm in front of the face), so 0.015 m
-    admits points up to 0.5 cm in front of the face and 2.5 cm behind the first cell's centre."""
+    contact_distance: float = 0.02
+    """A column whose nearest points lie at most this far in front of the bumper face can be
+    touching (m); none that close: no contact."""
+    tolerance: float = 0.005
+    """Of those, only the columns within this of the smallest gap are touching (m)."""
     point_width: float = 0.05
     """The paper's 5 cm rule: a touching region narrower than this is a point (m)."""
 
     def validate(self) -> None:
         check_positive("geometric.contact_distance", self.contact_distance)
+        check_non_negative("geometric.tolerance", self.tolerance)
         check_positive("geometric.point_width", self.point_width)
 
 
@@ -52,33 +62,35 @@ def _check_roi(cfg: DescriptorConfig) -> None:
                          f"{cfg.y_min} and y_max {cfg.y_max}")
 
 
-def geometric_contact(descriptor, cfg: DescriptorConfig | None = None,
+def geometric_contact(end_x, cfg: DescriptorConfig | None = None,
                       params: GeometricEstimatorConfig | None = None) -> tuple[ContactType, float]:
-    """(type, l) of one (S,) descriptor (m; column s centred at y_min + (s + 1/2) g_y): the
-    columns with a norm at most `params.contact_distance` read with the 5 cm rule (see the module
+    """(type, l) of one frame's (S,) proximity-vector ends `end_x` (x in R, m; column s centred
+    at y = y_min + (s + 1/2) g_y): the columns within `params.contact_distance` of the bumper
+    face and `params.tolerance` of the nearest read with the 5 cm rule (see the module
     docstring); (NONE, 0) when none is that close."""
     cfg = DescriptorConfig() if cfg is None else cfg
     params = GeometricEstimatorConfig() if params is None else params
     _check_roi(cfg)
-    descriptor = np.asarray(descriptor, dtype=float)
-    if descriptor.shape != (cfg.S,) or not np.all(np.isfinite(descriptor)):
-        raise ValueError(f"descriptor must be {cfg.S} finite norms (m), got shape "
-                         f"{descriptor.shape}")
-    active = np.flatnonzero(descriptor <= params.contact_distance)
-    if active.size == 0:
+    end_x = np.asarray(end_x, dtype=float)
+    if end_x.shape != (cfg.S,) or not np.all(np.isfinite(end_x)):
+        raise ValueError(f"end_x must be {cfg.S} finite x values (m), got shape {end_x.shape}")
+    gap = end_x - cfg.x_min
+    nearest = gap.min()
+    if nearest > params.contact_distance:
         return ContactType.NONE, 0.0
+    active = np.flatnonzero(gap <= min(params.contact_distance, nearest + params.tolerance))
     centres = cfg.y_min + cfg.g_y * (active + 0.5)
     if centres[-1] - centres[0] < params.point_width - 1e-9:  # adjacent 5 cm columns: a line
         return ContactType.POINT, float(centres.mean())
     return ContactType.LINE, float(0.5 * (centres[0] + centres[-1]))
 
 
-def geometric_estimate(descriptor, cfg: DescriptorConfig | None = None,
+def geometric_estimate(end_x, cfg: DescriptorConfig | None = None,
                        params: GeometricEstimatorConfig | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
     """contact [type, l] (type as a float) and one-hot probabilities over (none, point, line):
     the CPM's output convention (`drake_push.perception.cpm_system.cpm_step`)."""
-    kind, l = geometric_contact(descriptor, cfg, params)
+    kind, l = geometric_contact(end_x, cfg, params)
     probabilities = np.zeros(3)
     probabilities[int(kind)] = 1.0
     return np.array([float(kind), l]), probabilities
@@ -91,21 +103,22 @@ class GeometricContactEstimator(LeafSystem):
 
         name: GeometricContactEstimator
         input_ports:
-        - descriptor
+        - proximity_end_x
         output_ports:
         - contact
         - contact_probabilities
         - contact_sigma
 
     Input port:
-        descriptor: the S (12) proximity-vector norms (m) of the newest sensor frame.
+        proximity_end_x: the S (12) proximity-vector ends of the newest sensor frame, x in R (m;
+            the descriptor Systems' `proximity_end_x` port).
     Output ports (discrete state, change only at the periodic update):
         contact: [type, l], the TactileSkin's convention (type 0 none / 1 point / 2 line; l the
             lateral contact position on the bumper, y in the base frame R, m; 0 without contact).
         contact_probabilities: one-hot over (none, point, line).
         contact_sigma: [NaN]: the geometric estimator gives no σ_l (`has_uncertainty` False).
 
-    Unlike the CPM it keeps no window: each update reads the newest descriptor alone.
+    Unlike the CPM it keeps no window: each update reads the newest frame alone.
     """
 
     def __init__(self, descriptor_config: DescriptorConfig | None = None,
@@ -118,7 +131,7 @@ class GeometricContactEstimator(LeafSystem):
         _check_roi(self._cfg)
         check_positive("GeometricContactEstimator.period", period)
         check_non_negative("GeometricContactEstimator.offset", offset)
-        self._descriptor = self.DeclareVectorInputPort("descriptor", self._cfg.S)
+        self._end_x = self.DeclareVectorInputPort("proximity_end_x", self._cfg.S)
         self._contact_state = self.DeclareDiscreteState(np.zeros(2))
         self._probabilities_state = self.DeclareDiscreteState(np.array([1.0, 0.0, 0.0]))
         self._contact = self.DeclareStateOutputPort("contact", self._contact_state)
@@ -128,8 +141,8 @@ class GeometricContactEstimator(LeafSystem):
             "contact_sigma", 1, lambda context, output: output.SetFromVector([math.nan]))
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), float(offset), self._update)
 
-    def get_descriptor_input_port(self):
-        return self._descriptor
+    def get_proximity_end_x_input_port(self):
+        return self._end_x
 
     def get_contact_output_port(self):
         return self._contact
@@ -144,7 +157,7 @@ class GeometricContactEstimator(LeafSystem):
     """The geometric estimator gives no σ_l."""
 
     def _update(self, context, discrete_state):
-        contact, probabilities = geometric_estimate(self._descriptor.Eval(context), self._cfg,
+        contact, probabilities = geometric_estimate(self._end_x.Eval(context), self._cfg,
                                                     self._params)
         discrete_state.get_mutable_vector(self._contact_state).SetFromVector(contact)
         discrete_state.get_mutable_vector(self._probabilities_state).SetFromVector(probabilities)

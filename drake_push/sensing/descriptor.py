@@ -253,10 +253,14 @@ def _column_starts(M: int, S: int) -> np.ndarray:
     return starts
 
 
-def _norms(end_x: np.ndarray, cfg: DescriptorConfig) -> np.ndarray:
-    # P_end and P_start share y and z, so the norm is |end_x - start_x|; it differs from
-    # end_x - start_x only for points in the first half of the first cell (x < 0.31).
-    return np.abs(end_x - cfg.start_x)
+def descriptor_norms(end_x, cfg: DescriptorConfig | None = None) -> np.ndarray:
+    """(S,) norms ||P_end_s - P_start_s|| (m) of the (S,) end x of the proximity vectors
+    (`proximity_vectors`, `edge_vectors`).
+
+    P_end and P_start share y and z, so the norm is |end_x - start_x|: it differs from
+    end_x - start_x only for points in the first half of the first cell (x < 0.31 m), where it
+    folds a point 4 mm in front of the face (x = 0.304) onto one 6 mm further out (0.316)."""
+    return np.abs(np.asarray(end_x, dtype=float) - _config(cfg).start_x)
 
 
 def proximity_descriptor(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
@@ -265,7 +269,7 @@ def proximity_descriptor(points, cfg: DescriptorConfig | None = None) -> np.ndar
     NaN / inf rows are dropped; no point in the ROI gives `cfg.empty_descriptor()`; another
     shape is a ValueError."""
     cfg = _config(cfg)
-    return _norms(proximity_vectors(points, cfg), cfg)
+    return descriptor_norms(proximity_vectors(points, cfg), cfg)
 
 
 def edge_vectors(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
@@ -285,7 +289,7 @@ def edge_descriptor(points, cfg: DescriptorConfig | None = None) -> np.ndarray:
     NaN / inf rows are dropped; no point in the ROI gives `cfg.empty_descriptor()`; another
     shape is a ValueError."""
     cfg = _config(cfg)
-    return _norms(edge_vectors(points, cfg), cfg)
+    return descriptor_norms(edge_vectors(points, cfg), cfg)
 
 
 def edge_pixels(rgb_or_gray, mask, low: float = 50, high: float = 150, dilate_px: int = 3) -> np.ndarray:

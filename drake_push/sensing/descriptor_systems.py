@@ -34,9 +34,10 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 from drake_push.sensing.descriptor import (
     DescriptorConfig,
     backproject,
-    edge_descriptor,
+    descriptor_norms,
     edge_pixels,
-    proximity_descriptor,
+    edge_vectors,
+    proximity_vectors,
     transform_points,
 )
 from drake_push.sensing.segmentation import (
@@ -206,11 +207,15 @@ class LidarDescriptor(LeafSystem):
         - point_cloud
         output_ports:
         - descriptor
+        - proximity_end_x
 
     Input ports:
       point_cloud: Drake PointCloud, xyz in the base frame R (m).
     Output ports (state):
       descriptor: (S,) norms ||P_end_s - P_start_s|| (m).
+      proximity_end_x: (S,) x of each P_end_s in R (m; x_max for an empty column): the
+        descriptor before the norm, which folds the first cell's front half onto its back half
+        (`descriptor.descriptor_norms`), so it keeps which side of the cell centre a point is on.
     """
 
     def __init__(self, config: DescriptorConfig = DescriptorConfig(), period: float = 0.1,
@@ -221,8 +226,10 @@ class LidarDescriptor(LeafSystem):
         self._point_cloud_input = self.DeclareAbstractInputPort("point_cloud",
                                                                Value(PointCloud(0)))
         self._descriptor_state = self.DeclareDiscreteState(config.empty_descriptor())
+        self._end_x_state = self.DeclareDiscreteState(np.full(config.S, config.x_max))
         self._descriptor_output = self.DeclareStateOutputPort("descriptor",
                                                              self._descriptor_state)
+        self._end_x_output = self.DeclareStateOutputPort("proximity_end_x", self._end_x_state)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
     def get_point_cloud_input_port(self):
@@ -231,10 +238,14 @@ class LidarDescriptor(LeafSystem):
     def get_descriptor_output_port(self):
         return self._descriptor_output
 
+    def get_proximity_end_x_output_port(self):
+        return self._end_x_output
+
     def _update(self, context, discrete_state):
         cloud = self._point_cloud_input.Eval(context)
-        discrete_state.set_value(self._descriptor_state,
-                                 proximity_descriptor(cloud.xyzs().T, self._config))
+        end_x = proximity_vectors(cloud.xyzs().T, self._config)
+        discrete_state.set_value(self._descriptor_state, descriptor_norms(end_x, self._config))
+        discrete_state.set_value(self._end_x_state, end_x)
 
 
 class RgbdDescriptor(LeafSystem):
@@ -249,6 +260,7 @@ class RgbdDescriptor(LeafSystem):
         - label_image (optional)
         output_ports:
         - descriptor
+        - proximity_end_x
         - mask
         - edge_points
 
@@ -258,6 +270,8 @@ class RgbdDescriptor(LeafSystem):
       label_image: ImageLabel16I (only needed by the "label" segmenter; may stay unconnected).
     Output ports (state):
       descriptor: (S,) norms (m), min-x edge point per column.
+      proximity_end_x: (S,) that min x per column in R (m; x_max for an empty column), before
+        the norm (see LidarDescriptor).
       mask: (H, W) bool numpy mask of the object.
       edge_points: (N, 3) numpy edge points in the base frame R (m).
 
@@ -296,11 +310,13 @@ class RgbdDescriptor(LeafSystem):
         self._label_image_input = self.DeclareAbstractInputPort("label_image",
                                                                Value(ImageLabel16I(w, h)))
         self._descriptor_state = self.DeclareDiscreteState(descriptor.empty_descriptor())
+        self._end_x_state = self.DeclareDiscreteState(np.full(descriptor.S, descriptor.x_max))
         self._segmenter_state = self.DeclareAbstractState(Value[object](segmenter))
         self._mask_state = self.DeclareAbstractState(Value[object](np.zeros((h, w), bool)))
         self._edge_state = self.DeclareAbstractState(Value[object](np.empty((0, 3))))
         self._descriptor_output = self.DeclareStateOutputPort("descriptor",
                                                              self._descriptor_state)
+        self._end_x_output = self.DeclareStateOutputPort("proximity_end_x", self._end_x_state)
         self._mask_output = self.DeclareStateOutputPort("mask", self._mask_state)
         self._edge_points_output = self.DeclareStateOutputPort("edge_points", self._edge_state)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
@@ -316,6 +332,9 @@ class RgbdDescriptor(LeafSystem):
 
     def get_descriptor_output_port(self):
         return self._descriptor_output
+
+    def get_proximity_end_x_output_port(self):
+        return self._end_x_output
 
     def get_mask_output_port(self):
         return self._mask_output
@@ -341,7 +360,9 @@ class RgbdDescriptor(LeafSystem):
         segmenter = state.get_mutable_abstract_state(self._segmenter_state).get_mutable_value()
         mask, points = rgbd_frame_edges(segmenter, depth, self._camera, self._rays,
                                         self._descriptor, cfg, color, label)
-        state.get_mutable_discrete_state().set_value(
-            self._descriptor_state, edge_descriptor(points, self._descriptor))
+        end_x = edge_vectors(points, self._descriptor)
+        discrete = state.get_mutable_discrete_state()
+        discrete.set_value(self._descriptor_state, descriptor_norms(end_x, self._descriptor))
+        discrete.set_value(self._end_x_state, end_x)
         state.get_mutable_abstract_state(self._mask_state).set_value(mask)
         state.get_mutable_abstract_state(self._edge_state).set_value(points)

@@ -88,6 +88,10 @@ class VisualSensors:
     """(S,) LiDAR proximity-vector norms (m)."""
     rgbd_descriptor: OutputPort | None
     """(S,) RGB-D edge proximity norms (m)."""
+    lidar_end_x: OutputPort | None
+    """(S,) x in R of the LiDAR proximity vectors' ends (m), before the norm."""
+    rgbd_end_x: OutputPort | None
+    """(S,) x in R of the RGB-D edge proximity vectors' ends (m), before the norm."""
     rgbd_mask: OutputPort | None
     """(H, W) bool mask of the segmented object."""
     renderer_name: str
@@ -127,5 +131,7 @@ def add_visual_sensors(builder: DiagramBuilder, world: World,
         lidar_cloud=None if lidar is None else lidar.get_point_cloud_output_port(),
         lidar_descriptor=None if lidar_desc is None else lidar_desc.get_descriptor_output_port(),
         rgbd_descriptor=None if rgbd_desc is None else rgbd_desc.get_descriptor_output_port(),
+        lidar_end_x=None if lidar_desc is None else lidar_desc.get_proximity_end_x_output_port(),
+        rgbd_end_x=None if rgbd_desc is None else rgbd_desc.get_proximity_end_x_output_port(),
         rgbd_mask=None if rgbd_desc is None else rgbd_desc.get_mask_output_port(),
         renderer_name=renderer)

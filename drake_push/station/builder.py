@@ -22,8 +22,10 @@ by name (`system.diagram.GetOutputPort("base_pose")`).
     - force_profile
     - contact_centre
     - lidar_descriptor (with the LiDAR)
+    - lidar_end_x (with the LiDAR)
     - lidar_cloud (with the LiDAR)
     - rgbd_descriptor (with the RGB-D camera)
+    - rgbd_end_x (with the RGB-D camera)
     - rgbd_depth_image (with the RGB-D camera)
 
 Output ports (frames: W the world, R the base frame, x forward, y left; all sampled state, so
@@ -48,6 +50,9 @@ each changes only at its system's updates, whose instants are in `drake_push.sta
         region (m in R; NaN without contact; `drake_push.sensing.tactile.force_weighted_centre`).
     lidar_descriptor / rgbd_descriptor: (S,) proximity-vector norms of the sensor's descriptor
         (m), whenever that sensor is carried (recorded or driving).
+    lidar_end_x / rgbd_end_x: (S,) x in R of the same proximity vectors' ends (m), before the
+        norm folds the first cell's front half (`drake_push.sensing.descriptor.descriptor_norms`);
+        what the geometric estimator reads.
     lidar_cloud: PointCloud of the LiDAR frame, xyz in R (m).
     rgbd_depth_image: ImageDepth32F of the camera, depth along its optical axis (m).
 """
@@ -127,7 +132,8 @@ def _checked_target(target) -> np.ndarray:
 
 def _export_sensors(builder: DiagramBuilder, sensors: VisualSensors) -> None:
     ports = {"lidar_descriptor": sensors.lidar_descriptor, "lidar_cloud": sensors.lidar_cloud,
-             "rgbd_descriptor": sensors.rgbd_descriptor,
+             "rgbd_descriptor": sensors.rgbd_descriptor, "lidar_end_x": sensors.lidar_end_x,
+             "rgbd_end_x": sensors.rgbd_end_x,
              "rgbd_depth_image": None if sensors.rgbd_camera is None
              else sensors.rgbd_camera.get_depth_image_output_port()}
     for name, port in ports.items():
@@ -188,8 +194,12 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
         builder.Connect(skin.get_contact_output_port(), controller.get_contact_input_port())
     else:
         cpm = builder.AddNamedSystem("cpm", _make_cpm(config))
-        builder.Connect(getattr(sensors, f"{config.contact_source}_descriptor"),
-                        cpm.get_descriptor_input_port())
+        if config.cpm.estimator == "geometric":
+            builder.Connect(getattr(sensors, f"{config.contact_source}_end_x"),
+                            cpm.get_proximity_end_x_input_port())
+        else:
+            builder.Connect(getattr(sensors, f"{config.contact_source}_descriptor"),
+                            cpm.get_descriptor_input_port())
         builder.Connect(cpm.get_contact_output_port(), controller.get_contact_input_port())
     _connect_sigma(builder, config, controller, cpm)
 
