@@ -66,10 +66,13 @@ def test_a_slanted_face_touches_at_its_near_end_which_the_norm_hides():
     norms = descriptor_norms(end_x, CFG)
     assert norms[0] == pytest.approx(0.00698, abs=1e-4)
     assert norms[11] == pytest.approx(0.00458, abs=1e-4)
-    # Gaps 3.0, 4.1, 5.1 ... mm: with the 5 mm tolerance the columns with gaps up to 8.0 mm
-    # touch (3.0 + 4 x 1.05 = 7.2 mm): columns 0..4, a line centred at -0.175 m.
+    # Gaps 3.0, 4.1, 5.1 ... mm: with the default 5 mm tolerance the columns with gaps up to
+    # 8.0 mm touch (3.0 + 4 x 1.05 = 7.2 mm): columns 0..4, a line centred at -0.175 m.
     kind, l = geometric_contact(end_x, CFG)
     assert (kind, l) == (ContactType.LINE, pytest.approx(-0.175))
+    # 2 mm: gaps up to 5.0 mm, columns 0 and 1, 5 cm apart: a line at -0.25 m.
+    assert geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.002)) == \
+        (ContactType.LINE, pytest.approx(-0.25))
     # With a 1 mm tolerance only column 0, the near end, touches: a point at -0.275 m.
     kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.001))
     assert (kind, l) == (ContactType.POINT, pytest.approx(-0.275))
@@ -87,10 +90,12 @@ def test_an_object_short_of_the_bumper_is_no_contact():
 def test_the_contact_distance_and_tolerance_decide_which_columns_touch():
     end_x = _empty_end_x()
     end_x[[3, 4]] = 0.305   # two columns 5 mm in front of the face
-    end_x[5] = 0.309        # one 9 mm out: within 5 mm of the nearest
+    end_x[5] = 0.309        # one 9 mm out: within 5 mm of the nearest, not within 2 mm
     end_x[6] = 0.318        # one 18 mm out
     kind, l = geometric_contact(end_x, CFG)
     assert (kind, l) == (ContactType.LINE, pytest.approx(-0.075))  # columns 3..5: -0.125..-0.025
+    kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.002))
+    assert (kind, l) == (ContactType.LINE, pytest.approx(-0.10))   # columns 3, 4 only
     kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(tolerance=0.015))
     assert (kind, l) == (ContactType.LINE, pytest.approx(-0.05))   # columns 3..6: to 0.025
     kind, l = geometric_contact(end_x, CFG, GeometricEstimatorConfig(contact_distance=0.008,
@@ -159,8 +164,8 @@ def test_the_system_updates_at_its_period_from_the_newest_frame():
                                                                   ("cylinder", (0.0, 0.05), 0.03)])
 def test_the_geometric_estimator_drives_a_push(object_name, type_agreement, l_rmse):
     """`systems/lidar_geometric.yaml` pushes straight on: the box's face is a line at the
-    bumper's centre, the cylinder's l is as close but it reads as a line too (the descriptor's
-    first cell is 2 cm deep: the cylinder's neighbouring columns lie within it)."""
+    bumper's centre, the cylinder's l is as close but it reads as a line too (its
+    neighbouring columns' nearest points lie within the 5 mm tolerance of its nearest)."""
     from drake_push.experiments.trial import configure, run_trial  # noqa: I001  (trial tests)
     from drake_push.station.config import load_system_config
 

@@ -44,7 +44,10 @@ class GeometricEstimatorConfig:
     """A column whose nearest points lie at most this far in front of the bumper face can be
     touching (m); none that close: no contact."""
     tolerance: float = 0.005
-    """Of those, only the columns within this of the smallest gap are touching (m)."""
+    """Of those, only the columns within this of the smallest gap are touching (m). 5 mm, not
+    2 mm: both delivered 26/48 on family-val, but with 2 mm the range noise makes a face-on
+    box a point at a random column in 28 % of frames (docs/index.md, "The geometric
+    estimator")."""
     point_width: float = 0.05
     """The paper's 5 cm rule: a touching region narrower than this is a point (m)."""
 
