@@ -139,8 +139,8 @@ def box_frame(request):
     return images, model, world
 
 
-def rgbd_descriptor_of(images, model, world, segmenter="depth", connect_label=True,
-                       edge_source="roi_mask", connect_color=True):
+def rgbd_system_after_one_frame(images, model, world, segmenter="depth", connect_label=True,
+                                edge_source="roi_mask", connect_color=True):
     color, depth, label = images
     system = RgbdDescriptor(model, CFG, RgbdDescriptorConfig(segmenter=segmenter,
                                                              edge_source=edge_source),
@@ -152,6 +152,11 @@ def rgbd_descriptor_of(images, model, world, segmenter="depth", connect_label=Tr
     if connect_label:
         system.get_label_image_input_port().FixValue(context, label)
     Simulator(system, context).AdvanceTo(0.0)
+    return system, context
+
+
+def rgbd_descriptor_of(*args, **kwargs):
+    system, context = rgbd_system_after_one_frame(*args, **kwargs)
     return (np.array(system.get_descriptor_output_port().Eval(context)),
             system.get_mask_output_port().Eval(context),
             system.get_edge_points_output_port().Eval(context))
@@ -167,6 +172,12 @@ def test_rgbd_descriptor_system_closed_form(box_frame, segmenter, edge_source):
                                         connect_color=edge_source == "color")
     np.testing.assert_allclose(d[COVERED], 0.14, atol=0.01)
     np.testing.assert_allclose(np.delete(d, COVERED), 0.31)
+    # The norms are |end_x - 0.31|: the ends port holds the same values before the norm.
+    system, context = rgbd_system_after_one_frame(images, model, world, segmenter,
+                                                  edge_source=edge_source)
+    end_x = np.array(system.get_proximity_end_x_output_port().Eval(context))
+    np.testing.assert_allclose(np.abs(end_x - CFG.start_x), d)
+    np.testing.assert_allclose(np.delete(end_x, COVERED), CFG.x_max)
     assert mask.sum() > 20000 * (model.width * model.height) / (424 * 240)
     assert len(edges) > 100 * model.width / 424
     # Every edge point of the ROI-clipped mask lies in the ROI (all of them count).
@@ -333,6 +344,7 @@ def test_ports_and_names():
     assert sensors.lidar_descriptor.get_name() == "descriptor"
     assert sensors.rgbd_descriptor.get_name() == "descriptor"
     assert sensors.rgbd_mask.get_name() == "mask"
+    assert sensors.lidar_end_x.get_name() == sensors.rgbd_end_x.get_name() == "proximity_end_x"
     for name in ("lidar", "lidar_descriptor", "rgbd_camera", "rgbd_descriptor"):
         assert diagram.HasSubsystemNamed(name) if hasattr(diagram, "HasSubsystemNamed") \
             else diagram.GetSubsystemByName(name)

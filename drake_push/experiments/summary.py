@@ -165,7 +165,8 @@ class TrialResult:
     rps_mode (N,) RpsMode; contact_distance (N,) true contact point to target (m, NaN without
     contact) as evaluated at the latest controller update — the very data the controller saw.
     With a CPM driving: estimated_contact (N, 2) its [type, l] and contact_probabilities (N, 3).
-    With visual sensors: lidar_descriptor and/or rgbd_descriptor (N, S) proximity norms (m); with
+    With visual sensors: lidar_descriptor and/or rgbd_descriptor (N, S) proximity norms (m) and
+    lidar_end_x and/or rgbd_end_x (N, S) the proximity vectors' end x in R (m); with
     `record_clouds` too: lidar_cloud_points (P, 3) base-frame points of all samples stacked and
     lidar_cloud_counts (N,) points per sample.
     """

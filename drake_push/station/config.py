@@ -120,7 +120,8 @@ class SystemConfig:
     trial: TrialLimits = field(default_factory=TrialLimits)
     record_sensors: bool = False
     """Carry the LiDAR and RGB-D camera of `sensors` as passive recorders (the paper's
-    data-collection set-up): the trial series gain `lidar_descriptor` and `rgbd_descriptor`."""
+    data-collection set-up): the trial series gain `lidar_descriptor`, `rgbd_descriptor`,
+    `lidar_end_x` and `rgbd_end_x`."""
     record_clouds: bool = False
     """With `record_sensors`, also keep the raw LiDAR clouds in the series."""
     sensors: VisualSensorsConfig = field(default_factory=VisualSensorsConfig)
