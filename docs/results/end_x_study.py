@@ -8,7 +8,9 @@ over the contact frames of a campaign folder whose trials recorded `lidar_end_x`
 4-fold split by trial (each trial its own object in the family presets: the held-out fold's
 objects are never trained on), and prints the pooled RMSE and median |error| of each.
 
-    python docs/results/end_x_study.py runs/eval/geodel_family-val
+    drake-push evaluate --system lidar_geometric_delivery --campaign family-val \
+        --out runs/eval/geometric_val
+    python docs/results/end_x_study.py runs/eval/geometric_val
 """
 
 import argparse
