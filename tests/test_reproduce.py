@@ -36,6 +36,25 @@ def test_evaluate_refuses_a_model_for_the_skin_and_an_unknown_campaign(tmp_path)
         evaluate("lidar", "paper-xx", tmp_path / "e")
 
 
+def test_what_evaluation_json_records_is_read_with_the_overrides(tmp_path):
+    """The model and the condition come from the config the trials run: `--system
+    rgbd_delivery --override cpm.estimator=geometric` runs no model and is a geometric
+    condition; `--model` lands among the overrides."""
+    from drake_push.experiments.evaluate import _model_files, evaluated_config
+    from drake_push.experiments.paper import variant_name
+
+    config, overrides = evaluated_config("rgbd_delivery", None,
+                                         [("cpm.estimator", "geometric")])
+    assert config.cpm.estimator == "geometric" and _model_files(config) == {}
+    assert variant_name(config.contact_source, config.cpm.estimator, True) == \
+        "rgbd_geometric_delivery"
+    assert overrides == [("cpm.estimator", "geometric")]
+    config, overrides = evaluated_config("lidar", tmp_path / "m")
+    assert config.cpm.model_dir == str((tmp_path / "m").resolve())
+    assert overrides == [("cpm.model_dir", str((tmp_path / "m").resolve()))]
+    assert _model_files(evaluated_config("lidar")[0])["model_dir"].endswith("cpm")
+
+
 def test_evaluate_refuses_a_folder_of_another_model(tmp_path):
     out = tmp_path / "lidar-nt"
     out.mkdir()

@@ -29,6 +29,7 @@ from drake_push.experiments.spec import with_overrides
 from drake_push.io import write_text_atomic
 from drake_push.io.strict_json import dumps
 from drake_push.station.config import load_system_config
+from drake_push.station.overrides import apply_overrides
 
 EVALUATION_FILE = "evaluation.json"
 
@@ -94,6 +95,20 @@ def write_json(path, value) -> Path:
     return write_text_atomic(path, dumps(value, indent=2) + "\n")
 
 
+def evaluated_config(system: str, model_dir=None, overrides=()):
+    """(the SystemConfig every trial runs, the overrides that make it from `system`): the
+    system's config with `overrides` and, with `model_dir`, the CPM folder's override; what
+    evaluation.json records (model, condition) is read from this config."""
+    config = load_system_config(system)
+    overrides = list(overrides)
+    if model_dir is not None:
+        if config.contact_source == "tactile":
+            raise ValueError(f"system {system!r} is driven by the skin and has no CPM; "
+                             f"--model applies to the lidar and rgbd systems")
+        overrides.append(("cpm.model_dir", str(Path(model_dir).resolve())))
+    return apply_overrides(config, overrides), overrides
+
+
 def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
              progress: bool = True, overrides=(), retry_errors: bool = False,
              specs=None, command: str | None = None, condition: str | None = None):
@@ -102,15 +117,7 @@ def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
     (`condition` names it; default `condition_name`). Returns the campaign's CampaignReport."""
     if campaign not in PRESETS and specs is None:
         raise ValueError(f"unknown campaign {campaign!r}: expected one of {sorted(PRESETS)}")
-    config = load_system_config(system)
-    overrides = list(overrides)
-    if model_dir is not None:
-        if config.contact_source == "tactile":
-            raise ValueError(f"system {system!r} is driven by the skin and has no CPM; "
-                             f"--model applies to the lidar and rgbd systems")
-        model_dir = Path(model_dir).resolve()
-        overrides.append(("cpm.model_dir", str(model_dir)))
-        config.cpm.model_dir = str(model_dir)
+    config, overrides = evaluated_config(system, model_dir, overrides)
     model = _model_files(config)
     out = Path(out)
     previous = read_evaluation_info(out)
