@@ -259,7 +259,8 @@ def descriptor_norms(end_x, cfg: DescriptorConfig | None = None) -> np.ndarray:
 
     P_end and P_start share y and z, so the norm is |end_x - start_x|: it differs from
     end_x - start_x only for points in the first half of the first cell (x < 0.31 m), where it
-    folds a point 4 mm in front of the face (x = 0.304) onto one 6 mm further out (0.316)."""
+    folds a point 4 mm in front of the face (x = 0.304) onto one 16 mm in front (0.316): both
+    read 6 mm."""
     return np.abs(np.asarray(end_x, dtype=float) - _config(cfg).start_x)
 
 
