@@ -155,27 +155,29 @@ def rgbd_system_after_one_frame(images, model, world, segmenter="depth", connect
     return system, context
 
 
-def rgbd_descriptor_of(*args, **kwargs):
+def rgbd_outputs_after_one_frame(*args, **kwargs):
+    """(descriptor, mask, edge points, proximity ends) of `rgbd_system_after_one_frame`."""
     system, context = rgbd_system_after_one_frame(*args, **kwargs)
     return (np.array(system.get_descriptor_output_port().Eval(context)),
             system.get_mask_output_port().Eval(context),
-            system.get_edge_points_output_port().Eval(context))
+            system.get_edge_points_output_port().Eval(context),
+            np.array(system.get_proximity_end_x_output_port().Eval(context)))
+
+
+def rgbd_descriptor_of(*args, **kwargs):
+    return rgbd_outputs_after_one_frame(*args, **kwargs)[:3]
 
 
 @pytest.mark.parametrize("edge_source", ["roi_mask", "color"])
 @pytest.mark.parametrize("segmenter", ["depth", "label"])
 def test_rgbd_descriptor_system_closed_form(box_frame, segmenter, edge_source):
     images, model, world = box_frame
-    d, mask, edges = rgbd_descriptor_of(images, model, world, segmenter,
-                                        connect_label=segmenter == "label",
-                                        edge_source=edge_source,
-                                        connect_color=edge_source == "color")
+    d, mask, edges, end_x = rgbd_outputs_after_one_frame(
+        images, model, world, segmenter, connect_label=segmenter == "label",
+        edge_source=edge_source, connect_color=edge_source == "color")
     np.testing.assert_allclose(d[COVERED], 0.14, atol=0.01)
     np.testing.assert_allclose(np.delete(d, COVERED), 0.31)
-    # The norms are |end_x - 0.31|: the ends port holds the same values before the norm.
-    system, context = rgbd_system_after_one_frame(images, model, world, segmenter,
-                                                  edge_source=edge_source)
-    end_x = np.array(system.get_proximity_end_x_output_port().Eval(context))
+    # The norms are |end_x - 0.31|: the ends port of the same frame holds them before the norm.
     np.testing.assert_allclose(np.abs(end_x - CFG.start_x), d)
     np.testing.assert_allclose(np.delete(end_x, COVERED), CFG.x_max)
     assert mask.sum() > 20000 * (model.width * model.height) / (424 * 240)

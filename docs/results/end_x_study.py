@@ -22,7 +22,9 @@ import numpy as np
 def frames(folder: Path):
     """(norms, gaps, l, trial index) of the contact frames of every trial in `folder`."""
     from drake_push.experiments.store import TrialStore, load_trial
+    from drake_push.sensing.descriptor import DescriptorConfig
 
+    face_x = DescriptorConfig().x_min  # the bumper face, the ROI's near edge
     norms, gaps, l, group = [], [], [], []
     for k, record in enumerate(TrialStore(folder).records().values()):
         series = load_trial(record.path).series
@@ -31,7 +33,7 @@ def frames(folder: Path):
                              "descriptor Systems gave the proximity-vector ends)")
         touching = series["contact"][:, 0] > 0
         norms.append(np.minimum(series["lidar_descriptor"][touching], 0.06))
-        gaps.append(np.minimum(series["lidar_end_x"][touching] - 0.30, 0.06))
+        gaps.append(np.minimum(series["lidar_end_x"][touching] - face_x, 0.06))
         l.append(series["contact"][touching, 1])
         group.append(np.full(touching.sum(), k))
     return tuple(np.concatenate(a) for a in (norms, gaps, l, group))

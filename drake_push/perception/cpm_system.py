@@ -150,6 +150,9 @@ class ContactPerceptionModule(LeafSystem):
                                                                  self._sigma_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
 
+    SENSOR_OUTPUT = "descriptor"
+    """The VisualSensors output its one input reads (`lidar_descriptor` / `rgbd_descriptor`)."""
+
     def get_descriptor_input_port(self):
         return self._descriptor_input
 

@@ -159,6 +159,9 @@ class GeometricContactEstimator(LeafSystem):
     has_uncertainty = False
     """The geometric estimator gives no σ_l."""
 
+    SENSOR_OUTPUT = "end_x"
+    """The VisualSensors output its one input reads (`lidar_end_x` / `rgbd_end_x`)."""
+
     def _update(self, context, discrete_state):
         contact, probabilities = geometric_estimate(self._end_x.Eval(context), self._cfg,
                                                     self._params)

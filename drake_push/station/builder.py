@@ -194,12 +194,9 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
         builder.Connect(skin.get_contact_output_port(), controller.get_contact_input_port())
     else:
         cpm = builder.AddNamedSystem("cpm", _make_cpm(config))
-        if config.cpm.estimator == "geometric":
-            builder.Connect(getattr(sensors, f"{config.contact_source}_end_x"),
-                            cpm.get_proximity_end_x_input_port())
-        else:
-            builder.Connect(getattr(sensors, f"{config.contact_source}_descriptor"),
-                            cpm.get_descriptor_input_port())
+        # the estimator's one input: the sensor's descriptor (CPM) or its ends (geometric)
+        builder.Connect(getattr(sensors, f"{config.contact_source}_{cpm.SENSOR_OUTPUT}"),
+                        cpm.get_input_port(0))
         builder.Connect(cpm.get_contact_output_port(), controller.get_contact_input_port())
     _connect_sigma(builder, config, controller, cpm)
 
