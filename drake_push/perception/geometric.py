@@ -21,7 +21,11 @@ and no training shapes.
 
 Its resolution is the descriptor's: l is quantised to the 5 cm columns for a point contact,
 and a rounded object touching the bumper (a cylinder) brings its neighbouring columns within a
-few millimetres of the face, so a tight `tolerance` is needed to keep it a point.
+few millimetres of the face, so the rule reads it as a line of two or three columns. With
+`curvature_rise` > 0 a rounded surface is read finer (`vertex_refinement`): a parabola fitted
+to the gaps of the run of columns within `contact_distance` around the nearest one, rising by
+at least `curvature_rise` from its lowest point to the run's ends, is a point contact at the
+parabola's vertex, between the column centres (docs/index.md, "The geometric estimator").
 """
 
 import math
@@ -50,11 +54,16 @@ class GeometricEstimatorConfig:
     estimator")."""
     point_width: float = 0.05
     """The paper's 5 cm rule: a touching region narrower than this is a point (m)."""
+    curvature_rise: float = 0.0
+    """A run of at least three columns within `contact_distance` whose fitted parabola rises by
+    at least this from its vertex to the run's ends is a rounded surface, a point at the vertex
+    (m; `vertex_refinement`). 0: off, the columns' rule alone."""
 
     def validate(self) -> None:
         check_positive("geometric.contact_distance", self.contact_distance)
         check_non_negative("geometric.tolerance", self.tolerance)
         check_positive("geometric.point_width", self.point_width)
+        check_non_negative("geometric.curvature_rise", self.curvature_rise)
 
 
 def _check_roi(cfg: DescriptorConfig) -> None:
@@ -81,11 +90,44 @@ def geometric_contact(end_x, cfg: DescriptorConfig | None = None,
     nearest = gap.min()
     if nearest > params.contact_distance:
         return ContactType.NONE, 0.0
+    if params.curvature_rise > 0:
+        vertex = vertex_refinement(gap, params.contact_distance, params.curvature_rise)
+        if vertex is not None:
+            return ContactType.POINT, cfg.y_min + cfg.g_y * (vertex + 0.5)
     active = np.flatnonzero(gap <= min(params.contact_distance, nearest + params.tolerance))
     centres = cfg.y_min + cfg.g_y * (active + 0.5)
     if centres[-1] - centres[0] < params.point_width - 1e-9:  # adjacent 5 cm columns: a line
         return ContactType.POINT, float(centres.mean())
     return ContactType.LINE, float(0.5 * (centres[0] + centres[-1]))
+
+
+def vertex_refinement(gap, contact_distance: float, curvature_rise: float) -> float | None:
+    """The vertex, in columns (column s spans [s − 1/2, s + 1/2] around index s), of the
+    parabola fitted by least squares to the (S,) `gap` (m) over the run of adjacent columns
+    within `contact_distance` around the smallest gap, when the run has at least three columns,
+    the parabola opens upwards, rises by at least `curvature_rise` (m) from its vertex to the
+    run's ends (a·((n − 1)/2)² for a run of n columns) and has its vertex inside the run; None
+    otherwise (a flat or slanted face, or too few columns to tell)."""
+    gap = np.asarray(gap, dtype=float)
+    nearest = int(np.argmin(gap))
+    near = gap <= contact_distance
+    first = nearest
+    while first > 0 and near[first - 1]:
+        first -= 1
+    last = nearest
+    while last + 1 < gap.size and near[last + 1]:
+        last += 1
+    n = last - first + 1
+    if n < 3:
+        return None
+    offsets = np.arange(first, last + 1) - nearest
+    a, b, _ = np.polyfit(offsets, gap[first:last + 1], 2)
+    if a <= 0 or a * (0.5 * (n - 1)) ** 2 < curvature_rise:
+        return None
+    vertex = -b / (2.0 * a)
+    if not offsets[0] <= vertex <= offsets[-1]:
+        return None
+    return float(nearest + vertex)
 
 
 def geometric_estimate(end_x, cfg: DescriptorConfig | None = None,
