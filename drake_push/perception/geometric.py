@@ -25,9 +25,7 @@ few millimetres of the face, so the rule reads it as a line of two or three colu
 `curvature_rise` > 0 a rounded surface is read finer (`vertex_refinement`): a parabola fitted
 to the gaps of the run of columns within `contact_distance` around the nearest one, rising by
 at least `curvature_rise` from its lowest point to the run's ends, is a point contact at the
-parabola's vertex, between the column centres; with `slope_rise` > 0 a run whose fitted line
-rises by at least that across it is a slanted face, a point at its near end column
-(`slanted_face_end`; docs/index.md, "The geometric estimator").
+parabola's vertex, between the column centres (docs/index.md, "The geometric estimator").
 """
 
 import math
@@ -60,17 +58,12 @@ class GeometricEstimatorConfig:
     """A run of at least three columns within `contact_distance` whose fitted parabola rises by
     at least this from its vertex to the run's ends is a rounded surface, a point at the vertex
     (m; `vertex_refinement`). 0: off, the columns' rule alone."""
-    slope_rise: float = 0.0
-    """A run of at least three columns within `contact_distance` (and no rounded surface) whose
-    least-squares line rises by at least this across the run is a slanted face, a point at its
-    near end column (m; `slanted_face_end`). 0: off."""
 
     def validate(self) -> None:
         check_positive("geometric.contact_distance", self.contact_distance)
         check_non_negative("geometric.tolerance", self.tolerance)
         check_positive("geometric.point_width", self.point_width)
         check_non_negative("geometric.curvature_rise", self.curvature_rise)
-        check_non_negative("geometric.slope_rise", self.slope_rise)
 
 
 def _check_roi(cfg: DescriptorConfig) -> None:
@@ -101,28 +94,11 @@ def geometric_contact(end_x, cfg: DescriptorConfig | None = None,
         vertex = vertex_refinement(gap, params.contact_distance, params.curvature_rise)
         if vertex is not None:
             return ContactType.POINT, cfg.y_min + cfg.g_y * (vertex + 0.5)
-    if params.slope_rise > 0:
-        end = slanted_face_end(gap, params.contact_distance, params.slope_rise)
-        if end is not None:
-            return ContactType.POINT, cfg.y_min + cfg.g_y * (end + 0.5)
     active = np.flatnonzero(gap <= min(params.contact_distance, nearest + params.tolerance))
     centres = cfg.y_min + cfg.g_y * (active + 0.5)
     if centres[-1] - centres[0] < params.point_width - 1e-9:  # adjacent 5 cm columns: a line
         return ContactType.POINT, float(centres.mean())
     return ContactType.LINE, float(0.5 * (centres[0] + centres[-1]))
-
-
-def _near_run(gap: np.ndarray, contact_distance: float) -> tuple[int, int]:
-    """First and last column of the run of adjacent columns within `contact_distance` around
-    the smallest gap."""
-    nearest = int(np.argmin(gap))
-    near = gap <= contact_distance
-    first = last = nearest
-    while first > 0 and near[first - 1]:
-        first -= 1
-    while last + 1 < gap.size and near[last + 1]:
-        last += 1
-    return first, last
 
 
 def vertex_refinement(gap, contact_distance: float, curvature_rise: float) -> float | None:
@@ -133,11 +109,17 @@ def vertex_refinement(gap, contact_distance: float, curvature_rise: float) -> fl
     run's ends (a·((n − 1)/2)² for a run of n columns) and has its vertex inside the run; None
     otherwise (a flat or slanted face, or too few columns to tell)."""
     gap = np.asarray(gap, dtype=float)
-    first, last = _near_run(gap, contact_distance)
+    nearest = int(np.argmin(gap))
+    near = gap <= contact_distance
+    first = nearest
+    while first > 0 and near[first - 1]:
+        first -= 1
+    last = nearest
+    while last + 1 < gap.size and near[last + 1]:
+        last += 1
     n = last - first + 1
     if n < 3:
         return None
-    nearest = int(np.argmin(gap))
     offsets = np.arange(first, last + 1) - nearest
     a, b, _ = np.polyfit(offsets, gap[first:last + 1], 2)
     if a <= 0 or a * (0.5 * (n - 1)) ** 2 < curvature_rise:
@@ -146,23 +128,6 @@ def vertex_refinement(gap, contact_distance: float, curvature_rise: float) -> fl
     if not offsets[0] <= vertex <= offsets[-1]:
         return None
     return float(nearest + vertex)
-
-
-def slanted_face_end(gap, contact_distance: float, slope_rise: float) -> int | None:
-    """The column at the near end of a slanted face: of the run of at least three adjacent
-    columns within `contact_distance` around the smallest gap (the (S,) `gap`, m), the end
-    column on the low side of the least-squares line through the run's gaps, when that line
-    rises by at least `slope_rise` (m) across the run; None otherwise. The fit reads a yaw of
-    a few tenths of a degree through the range noise that decides the nearest single column."""
-    gap = np.asarray(gap, dtype=float)
-    first, last = _near_run(gap, contact_distance)
-    n = last - first + 1
-    if n < 3:
-        return None
-    slope = np.polyfit(np.arange(n), gap[first:last + 1], 1)[0]
-    if abs(slope) * (n - 1) < slope_rise:
-        return None
-    return first if slope > 0 else last
 
 
 def geometric_estimate(end_x, cfg: DescriptorConfig | None = None,
