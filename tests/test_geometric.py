@@ -11,6 +11,7 @@ from drake_push.perception.geometric import (
     GeometricEstimatorConfig,
     geometric_contact,
     geometric_estimate,
+    vertex_refinement,
 )
 from drake_push.sensing.descriptor import (
     DescriptorConfig,
@@ -81,6 +82,55 @@ def test_a_slanted_face_touches_at_its_near_end_which_the_norm_hides():
     assert np.all(norms <= 0.015)
 
 
+def _cylinder(radius, centre_y, x_front=0.301):
+    """A vertical cylinder of `radius` whose front touches x = `x_front` at y = `centre_y`."""
+    def x_of_y(y):
+        inside = np.abs(y - centre_y) < radius
+        depth = radius - np.sqrt(np.maximum(radius ** 2 - (y - centre_y) ** 2, 0.0))
+        return np.where(inside, x_front + depth, 1.0)
+    return _surface(x_of_y)
+
+
+VERTEX = GeometricEstimatorConfig(curvature_rise=0.003)
+
+
+def test_the_vertex_of_a_parabola_is_found_between_the_columns():
+    # gap = 1 mm + 2 mm (s - 5.3)^2: columns 3..8 lie within the 2 cm contact distance, an
+    # exact parabola rising 2 mm x 2.5^2 = 12.5 mm to the run's ends, vertex at column 5.3.
+    gap = 0.001 + 0.002 * (np.arange(CFG.S) - 5.3) ** 2
+    assert vertex_refinement(gap, 0.02, 0.003) == pytest.approx(5.3, abs=1e-9)
+    kind, l = geometric_contact(CFG.x_min + gap, CFG, VERTEX)
+    assert (kind, l) == (ContactType.POINT, pytest.approx(-0.30 + 0.05 * 5.8))
+    # A rise under the threshold, or a run of two columns, is left to the columns' rule.
+    assert vertex_refinement(gap, 0.02, 0.02) is None
+    assert vertex_refinement(gap, 0.0025, 0.0001) is None  # columns 5, 6 only
+    # A face flat within the range noise or slanted is no rounded surface.
+    assert vertex_refinement(np.full(CFG.S, 0.005), 0.02, 0.003) is None
+    assert vertex_refinement(0.003 + 0.001 * np.arange(CFG.S), 0.02, 0.003) is None
+
+
+@pytest.mark.parametrize("radius, centre_y", [(0.15, 0.01), (0.2, 0.06), (0.3, 0.01),
+                                              (0.4, -0.11)])
+def test_a_cylinder_is_a_point_near_its_tangent_with_the_vertex_refinement(radius, centre_y):
+    end_x = proximity_vectors(_cylinder(radius, centre_y), CFG)
+    # The columns' rule reads two or three columns within 5 mm of the nearest: a line at the
+    # boundary between the middle ones, 1 cm from the tangent (its error is up to 2.5 cm).
+    kind, l = geometric_contact(end_x, CFG)
+    assert kind == ContactType.LINE and abs(l - centre_y) == pytest.approx(0.01, abs=1e-6)
+    # The parabola through the run's gaps puts a point within 5 mm of the tangent. (The cell
+    # mean of a column is not the surface at its centre, so the fit is not exact.)
+    kind, l = geometric_contact(end_x, CFG, VERTEX)
+    assert kind == ContactType.POINT and abs(l - centre_y) < 0.005
+
+
+def test_the_vertex_refinement_leaves_flat_and_slanted_faces_to_the_columns_rule():
+    flat = proximity_vectors(_surface(lambda y: np.full_like(y, 0.305), -0.2, 0.1), CFG)
+    slanted = proximity_vectors(_surface(lambda y: 0.3025 + (y + 0.30) * 0.021), CFG)
+    corner = proximity_vectors(_surface(lambda y: 0.30 + np.abs(y - 0.125)), CFG)
+    for end_x in (flat, slanted, corner):
+        assert geometric_contact(end_x, CFG, VERTEX) == geometric_contact(end_x, CFG)
+
+
 def test_an_object_short_of_the_bumper_is_no_contact():
     cloud = _surface(lambda y: np.full_like(y, 0.36), -0.2, 0.2)  # 6 cm in front of the face
     assert geometric_contact(proximity_vectors(cloud, CFG), CFG) == (ContactType.NONE, 0.0)
@@ -116,6 +166,8 @@ def test_bad_parameters_are_named():
         GeometricContactEstimator(params=GeometricEstimatorConfig(contact_distance=-1.0))
     with pytest.raises(ValueError, match="geometric.tolerance must be"):
         GeometricContactEstimator(params=GeometricEstimatorConfig(tolerance=-0.001))
+    with pytest.raises(ValueError, match="geometric.curvature_rise must be"):
+        GeometricContactEstimator(params=GeometricEstimatorConfig(curvature_rise=-0.001))
     with pytest.raises(ValueError, match="columns spanning the bumper"):
         geometric_contact(np.zeros(8), DescriptorConfig(y_min=-0.2, y_max=0.2))
 
