@@ -1,8 +1,6 @@
 # The model-free robot that delivers: the geometric estimator (no model, no training shapes;
 # drake_push.perception.geometric) reads the LiDAR's proximity-vector ends, the columns within
-# 2 cm of the bumper face and 5 mm of the nearest, with the paper's 5 cm rule, and a run of
-# columns whose gaps a parabola fits rising by 3 mm or more (a rounded surface) as a point at
-# its vertex; the RPS stops
+# 2 cm of the bumper face and 5 mm of the nearest, with the paper's 5 cm rule; the RPS stops
 # 2.5 cm inside the target or, inside 5 cm, at the estimate's closest approach (the stop of
 # lidar_delivery.yaml). On objects nobody trained on it delivers more than the shipped CPMs
 # (docs/index.md, "The geometric estimator").
@@ -13,7 +11,6 @@ cpm:
   geometric:
     contact_distance: 0.02
     tolerance: 0.005
-    curvature_rise: 0.003
 rps:
   stop:
     margin: 0.025

@@ -25,7 +25,8 @@ few millimetres of the face, so the rule reads it as a line of two or three colu
 `curvature_rise` > 0 a rounded surface is read finer (`vertex_refinement`): a parabola fitted
 to the gaps of the run of columns within `contact_distance` around the nearest one, rising by
 at least `curvature_rise` from its lowest point to the run's ends, is a point contact at the
-parabola's vertex, between the column centres (docs/index.md, "The geometric estimator").
+parabola's vertex, between the column centres (an option the shipped systems leave off:
+docs/index.md, "Rounded surfaces: the vertex").
 """
 
 import math
@@ -57,7 +58,9 @@ class GeometricEstimatorConfig:
     curvature_rise: float = 0.0
     """A run of at least three columns within `contact_distance` whose fitted parabola rises by
     at least this from its vertex to the run's ends is a rounded surface, a point at the vertex
-    (m; `vertex_refinement`). 0: off, the columns' rule alone."""
+    (m; `vertex_refinement`). 0 (the default and the shipped systems'): off, the columns' rule
+    alone. 3 mm cut the cylinders' l̂ error but lost pushes of a flush box on paper-tt
+    (docs/index.md, "Rounded surfaces: the vertex")."""
 
     def validate(self) -> None:
         check_positive("geometric.contact_distance", self.contact_distance)
