@@ -70,7 +70,7 @@ def machine_info() -> dict:
 def _model_files(config) -> dict:
     """{'model_dir': str, 'sha256': {file: digest}} of a CPM system's model (its sidecar's
     digests, so the .pt files are not read twice); {} for a system without a CPM."""
-    if config.contact_source == "tactile" or config.cpm.estimator == "geometric":
+    if config.contact_source == "tactile" or not config.cpm.uses_model:
         return {}
     # lazy: the checkpoint module imports torch (≈ 1 s), which skin-only evaluations never need
     from drake_push.perception.checkpoint import read_sidecar

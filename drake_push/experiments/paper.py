@@ -176,6 +176,7 @@ def sensor_label(system: str) -> str:
     else:
         return Path(system).stem
     return label + "".join(f" {word}" for key, word in (("geometric", "geometric"),
+                                                         ("cross_checked", "cross-checked"),
                                                          ("delivery", "delivery"),
                                                          ("sigma", "σ-stop")) if key in name)
 
@@ -185,7 +186,8 @@ def variant_name(contact_source: str, estimator: str = "learned", stop_rule: boo
     """The name `sensor_label` reads a system's variant from: e.g. "lidar_geometric" for the
     geometric estimator on the LiDAR, "lidar_delivery" for the CPM with the RPS's stop rule
     (`rps.stop` not the paper's), "lidar_sigma" for the CPM with the uncertainty-aware RPS."""
-    return (contact_source + ("_geometric" if estimator == "geometric" else "")
+    return (contact_source + {"geometric": "_geometric",
+                              "cross_checked": "_cross_checked"}.get(estimator, "")
             + ("_delivery" if stop_rule else "") + ("_sigma" if uncertainty_stop else ""))
 
 

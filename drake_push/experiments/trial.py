@@ -46,11 +46,12 @@ SERIES_PORTS = {"base_pose": "base_pose", "object_pose": "object_pose",
                 "lidar_end_x": "lidar_end_x", "rgbd_end_x": "rgbd_end_x",
                 "estimated_contact": "estimated_contact",
                 "contact_probabilities": "contact_probabilities",
-                "contact_sigma": "contact_sigma"}
+                "contact_sigma": "contact_sigma",
+                "learned_contact": "learned_contact", "learned_used": "learned_used"}
 """Series key -> exported port of the station, in the series' order; a port the station does
 not export (a sensor it does not carry, a CPM where the skin drives) gives no series."""
 SCALAR_SERIES = ("normal_force", "contact_distance", "rps_mode", "contact_sigma",
-                 "contact_centre")
+                 "contact_centre", "learned_used")
 """Series recorded from one-element ports, kept as (N,) arrays."""
 
 Observer = Callable[[float, PushingSystem, object], None]

@@ -12,6 +12,7 @@ by name (`system.diagram.GetOutputPort("base_pose")`).
     - estimated_contact (CPM systems)
     - contact_probabilities (CPM systems)
     - contact_sigma (CPM systems)
+    - learned_contact, learned_used (cross-checked CPM systems)
     - base_pose
     - object_pose
     - twist
@@ -36,6 +37,8 @@ each changes only at its system's updates, whose instants are in `drake_push.sta
     contact_probabilities: the CPM's softmax over (none, point, line) (only where a CPM drives).
     contact_sigma: [σ_l], the CPM's standard deviation of l (m; NaN for a model without
         uncertainty; only where a CPM drives).
+    learned_contact, learned_used: with `cpm.estimator: cross_checked`, the CPM's own [type, l]
+        and [1] where it drives ([0] where the geometric estimate does).
     base_pose: world [x, y, θ] of the base (m, m, rad).
     object_pose: world [x, y, yaw] of the object (m, m, rad).
     twist: the commanded base-frame twist [v_x, v_y, ω] after the velocity limits (m/s, m/s,
@@ -57,6 +60,7 @@ each changes only at its system's updates, whose instants are in `drake_push.sta
     rgbd_depth_image: ImageDepth32F of the camera, depth along its optical axis (m).
 """
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -65,6 +69,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_push.control.rps import ReactivePushingController
+from drake_push.perception.cross_check import CrossCheckedContact
 from drake_push.perception.geometric import GeometricContactEstimator
 from drake_push.sensing.tactile import TactileSkin
 from drake_push.sensing.visual import VisualSensors, add_visual_sensors
@@ -92,6 +97,37 @@ def _make_cpm(config: SystemConfig) -> "ContactPerceptionModule | GeometricConta
     return ContactPerceptionModule.from_directory(
         config.cpm.resolved_model_dir(), descriptor_config=config.sensors.descriptor,
         period=config.rps.control_period, offset=cpm_offset(config), warmup=config.cpm.warmup)
+
+
+def _add_estimator(builder: DiagramBuilder, config: SystemConfig, sensors: VisualSensors):
+    """Adds the contact estimator of `config` fed by the sensor of `config.contact_source` and
+    returns the System whose contact output feeds the RPS: the CPM or the geometric estimator
+    (named "cpm"), or, with `cpm.estimator: cross_checked`, the CrossCheckedContact ("cpm")
+    reading both ("cpm_learned", "cpm_geometric")."""
+    def add(name: str, estimator):
+        estimator = builder.AddNamedSystem(name, estimator)
+        # the estimator's one input: the sensor's descriptor (CPM) or its ends (geometric)
+        builder.Connect(getattr(sensors, f"{config.contact_source}_{estimator.SENSOR_OUTPUT}"),
+                        estimator.get_input_port(0))
+        return estimator
+
+    if config.cpm.estimator != "cross_checked":
+        return add("cpm", _make_cpm(config))
+    learned = add("cpm_learned", _make_cpm(config))
+    geometric = add("cpm_geometric", _make_cpm(dataclasses.replace(
+        config, cpm=dataclasses.replace(config.cpm, estimator="geometric"))))
+    chooser = builder.AddNamedSystem("cpm", CrossCheckedContact(config.cpm.max_disagreement))
+    for source, name in ((learned.get_contact_output_port(), "learned_contact"),
+                         (learned.get_contact_probabilities_output_port(),
+                          "learned_probabilities"),
+                         (learned.get_contact_sigma_output_port(), "learned_sigma"),
+                         (geometric.get_contact_output_port(), "geometric_contact"),
+                         (geometric.get_contact_probabilities_output_port(),
+                          "geometric_probabilities")):
+        builder.Connect(source, chooser.GetInputPort(name))
+    builder.ExportOutput(learned.get_contact_output_port(), "learned_contact")
+    builder.ExportOutput(chooser.get_learned_used_output_port(), "learned_used")
+    return chooser
 
 
 @dataclass
@@ -150,9 +186,10 @@ def _connect_sigma(builder, config: SystemConfig, controller, cpm) -> None:
         raise ValueError("rps.uncertainty.enabled needs a CPM with uncertainty (contact_source "
                          f"lidar or rgbd), but this system's contact source is "
                          f"{config.contact_source!r}")
-    if config.cpm.estimator == "geometric":
+    if config.cpm.estimator != "learned":
         raise ValueError("rps.uncertainty.enabled needs a CPM with uncertainty, but cpm.estimator "
-                         "is 'geometric', which estimates no σ_l")
+                         f"is {config.cpm.estimator!r}, which estimates no σ_l (or, "
+                         "cross-checked, none where the geometric estimate is used)")
     if not cpm.has_uncertainty:
         raise ValueError(f"rps.uncertainty.enabled needs a CPM with uncertainty, but the model "
                          f"in {str(config.cpm.resolved_model_dir())!r} was trained without it "
@@ -193,10 +230,7 @@ def build_system(config: SystemConfig, target, meshcat=None) -> PushingSystem:
     if config.contact_source == "tactile":
         builder.Connect(skin.get_contact_output_port(), controller.get_contact_input_port())
     else:
-        cpm = builder.AddNamedSystem("cpm", _make_cpm(config))
-        # the estimator's one input: the sensor's descriptor (CPM) or its ends (geometric)
-        builder.Connect(getattr(sensors, f"{config.contact_source}_{cpm.SENSOR_OUTPUT}"),
-                        cpm.get_input_port(0))
+        cpm = _add_estimator(builder, config, sensors)
         builder.Connect(cpm.get_contact_output_port(), controller.get_contact_input_port())
     _connect_sigma(builder, config, controller, cpm)
 

@@ -31,7 +31,7 @@ CONTACT_SOURCES = ("tactile", "lidar", "rgbd")
 camera's descriptor (the skin is then still simulated, as the logged truth)."""
 
 
-ESTIMATORS = ("learned", "geometric")
+ESTIMATORS = ("learned", "geometric", "cross_checked")
 """The contact estimators a substitute system can drive with (`CpmConfig.estimator`)."""
 
 
@@ -45,17 +45,29 @@ class CpmConfig:
     warmup: str = "none"
     """Output before 20 descriptors exist: one of `WARMUPS` (see the CPM system)."""
     estimator: str = "learned"
-    """What turns the descriptor into the contact: "learned" (the CPM of `model_dir`) or
+    """What turns the descriptor into the contact: "learned" (the CPM of `model_dir`),
     "geometric" (`drake_push.perception.geometric`, no model: the columns at the bumper face
-    read with the 5 cm rule)."""
+    read with the 5 cm rule) or "cross_checked" (both; the CPM's estimate where it lies within
+    `max_disagreement` of the geometric one, else the geometric one:
+    `drake_push.perception.cross_check`)."""
     geometric: GeometricEstimatorConfig = field(default_factory=GeometricEstimatorConfig)
-    """The geometric estimator's parameters (used with estimator: geometric)."""
+    """The geometric estimator's parameters (used with estimator: geometric or cross_checked)."""
+    max_disagreement: float = 0.05
+    """With estimator: cross_checked, the largest |l_CPM − l_geometric| (m) at which the CPM's
+    estimate is used."""
 
     def validate(self) -> None:
         check_choice("cpm.warmup", self.warmup, WARMUPS)
         check_choice("cpm.estimator", self.estimator, ESTIMATORS)
-        if self.estimator == "geometric":
+        if self.estimator != "learned":
             self.geometric.validate()
+        if self.estimator == "cross_checked":
+            check_positive("cpm.max_disagreement", self.max_disagreement)
+
+    @property
+    def uses_model(self) -> bool:
+        """Whether the estimator runs the CPM of `model_dir` (all but "geometric")."""
+        return self.estimator != "geometric"
 
     def resolved_model_dir(self) -> Path:
         """The model folder to load, checked to exist: `model_dir` as a path, else a shipped
