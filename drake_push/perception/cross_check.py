@@ -19,7 +19,8 @@ further than `max_disagreement`.
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_push.sensing.tactile import ContactType
 from drake_push.validation import check_positive
@@ -87,17 +88,23 @@ class CrossCheckedContact(LeafSystem):
         self._learned_sigma = self.DeclareVectorInputPort("learned_sigma", 1)
         self._geometric = self.DeclareVectorInputPort("geometric_contact", 2)
         self._geometric_probabilities = self.DeclareVectorInputPort("geometric_probabilities", 3)
+        # the choice [type, l, 3 probabilities, σ_l, learned used], computed once per change of
+        # the inputs and read by the four outputs
+        self._choice = self.DeclareCacheEntry(
+            "choice", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(7)),
+                                    calc=lambda context, value: value.set_value(
+                                        self._choose(context))),
+            {self.all_input_ports_ticket()})
         for name, size, part in (("contact", 2, slice(0, 2)),
                                  ("contact_probabilities", 3, slice(2, 5)),
                                  ("contact_sigma", 1, slice(5, 6)),
                                  ("learned_used", 1, slice(6, 7))):
             setattr(self, f"_{name}", self.DeclareVectorOutputPort(
                 name, size, lambda context, out, part=part:
-                out.SetFromVector(self._choice(context)[part])))
+                out.SetFromVector(self._choice.Eval(context)[part]),
+                {self._choice.ticket()}))
 
-    def _choice(self, context) -> np.ndarray:
-        """[type, l, 3 probabilities, σ_l, learned used] (a few µs, so each output computes
-        it itself rather than through a cache entry)."""
+    def _choose(self, context) -> np.ndarray:
         contact, probabilities, sigma, used = cross_checked_contact(
             self._learned.Eval(context), self._learned_probabilities.Eval(context),
             self._learned_sigma.Eval(context)[0], self._geometric.Eval(context),
