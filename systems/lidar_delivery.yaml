@@ -1,14 +1,17 @@
 # The LiDAR robot that delivers the object. Its CPM is models/cpm_dagger, the paper's CPM trained
 # again on the robot's own pushes (two DAgger rounds of `drake-push dagger`, models/README.md);
 # the RPS stops on the estimate only when it is 2.5 cm inside the paper's 5 cm (rps.stop.margin)
-# or, inside 5 cm, once the estimate has passed its closest approach (rps.stop.closest_approach).
+# or, inside 5 cm, once the estimate has passed its closest approach (rps.stop.closest_approach);
+# 1 cm inside while the CPM says the contact is a point (rps.stop.point_margin): it places a
+# point contact to about 0.5 cm and a line's middle to 3.5-6.4 cm, so only the line needs 2.5 cm.
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a
 # lateral error e of the estimate (docs/index.md, "Delivering the object").
-description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS stopping 2.5 cm inside the target or at its closest approach"
+description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS stopping 2.5 cm (a point contact: 1 cm) inside the target or at its closest approach"
 contact_source: lidar
 cpm:
   model_dir: cpm_dagger
 rps:
   stop:
     margin: 0.025
+    point_margin: 0.01
     closest_approach: true

@@ -17,6 +17,7 @@ from drake_push.control.uncertainty import (
     speed_scale,
     stop_distance,
 )
+from drake_push.sensing.tactile_profile import ContactType
 
 ON = UncertaintyAwareParams(enabled=True, k_sigma=1.0, slow_sigma=0.03, hold_sigma=0.10)
 
@@ -62,6 +63,35 @@ def test_the_paper_stop_margin_and_closest_approach_by_hand():
     assert not should_stop(0.045, 0.03, 0.05, closest, sigma=math.nan, uncertainty=ON)
     with pytest.raises(ValueError, match="rps.stop.margin must be a number >= 0"):
         RpsParams(stop=StopRule(margin=-0.01)).validate()
+
+
+def test_the_margin_by_estimated_contact_type_by_hand():
+    """point_margin applies only while the estimate says point (type 1); None keeps `margin`."""
+    rule = StopRule(margin=0.025, point_margin=0.01)
+    assert rule.margin_for(1) == 0.01 and rule.margin_for(2) == 0.025
+    assert StopRule(margin=0.025).margin_for(1) == 0.025
+    # 3.5 cm from the target: 3.5 + 1 < 5 stops a point, 3.5 + 2.5 > 5 keeps a line pushing.
+    assert should_stop(0.035, np.inf, 0.05, rule, contact_type=1)
+    assert not should_stop(0.035, np.inf, 0.05, rule, contact_type=2)
+    assert not should_stop(0.035, np.inf, 0.05, StopRule(margin=0.025), contact_type=1)
+    with pytest.raises(ValueError, match="rps.stop.point_margin must be a number >= 0"):
+        StopRule(point_margin=-0.01).validate()
+
+
+def test_the_controller_stops_a_point_contact_sooner_than_a_line():
+    """The same pose 3.5 cm from the target: STOP with the estimate [point, 0], NORMAL with
+    [line, 0], under margin 2.5 cm and point_margin 1 cm."""
+    modes = {}
+    for contact_type in (1, 2):
+        system = ReactivePushingController(
+            RpsParams(stop=StopRule(margin=0.025, point_margin=0.01)))
+        context = system.CreateDefaultContext()
+        system.get_contact_input_port().FixValue(context, [contact_type, 0.0])
+        system.get_target_input_port().FixValue(context, [0.335, 0.0])   # p_C at x = 0.30
+        system.get_base_pose_input_port().FixValue(context, [0.0, 0.0, 0.0])
+        update = system.EvalUniquePeriodicDiscreteUpdate(context)
+        modes[contact_type] = RpsMode(int(update.get_vector(1).GetAtIndex(0)))
+    assert modes == {1: RpsMode.STOP, 2: RpsMode.NORMAL}
 
 
 def test_the_controller_stops_at_its_closest_approach():
@@ -211,7 +241,10 @@ def test_the_delivery_system_differs_from_lidar_in_its_stop_and_its_model():
     from drake_push.station.config import load_system_config  # noqa: I001
 
     delivery, lidar = load_system_config("lidar_delivery"), load_system_config("lidar")
-    assert delivery.rps.stop == StopRule(margin=0.025, closest_approach=True)
+    # 2.5 cm inside the target, 1 cm while the estimate says the contact is a point
+    assert delivery.rps.stop == StopRule(margin=0.025, point_margin=0.01, closest_approach=True)
+    assert (delivery.rps.stop.margin_for(ContactType.LINE),
+            delivery.rps.stop.margin_for(ContactType.POINT)) == (0.025, 0.01)
     assert dataclasses.replace(delivery.rps, stop=StopRule()) == lidar.rps
     # the CPM trained on its own pushes (models/cpm_dagger), shipped beside the paper's models/cpm
     assert delivery.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger"
@@ -248,6 +281,8 @@ def test_the_rgbd_delivery_system_is_rgbd_with_the_delivery_stop():
     from drake_push.station.config import load_system_config  # noqa: I001
 
     delivery, rgbd = load_system_config("rgbd_delivery"), load_system_config("rgbd")
-    assert delivery.rps.stop == load_system_config("lidar_delivery").rps.stop
+    # lidar_delivery's stop without its point margin (not measured behind the RGB-D descriptor)
+    assert delivery.rps.stop == dataclasses.replace(
+        load_system_config("lidar_delivery").rps.stop, point_margin=None)
     assert dataclasses.replace(delivery.rps, stop=StopRule()) == rgbd.rps
     assert delivery.cpm == rgbd.cpm and delivery.contact_source == "rgbd"

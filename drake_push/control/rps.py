@@ -342,7 +342,7 @@ class ReactivePushingController(LeafSystem):
                 dist, tuple(context.get_discrete_state(self._progress_index).value()), t,
                 p.stop.rise)
             stop = should_stop(dist, closest, p.d_succ, p.stop, sigma, p.uncertainty,
-                               stalled_for=t - progress[1])
+                               stalled_for=t - progress[1], contact_type=contact_type)
             discrete_state.set_value(self._progress_index, progress)
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p, stop=stop)
             twist = _law(d, dist, theta, contact_l, mode, p)

@@ -3,7 +3,9 @@ CPM's σ_l, the standard deviation (m) of its contact-location estimate l̂ (the
 notion; docs/index.md, "Delivering the object").
 
 The stop rule (`StopRule`, `rps.stop.*`; off by default, which is the paper's ‖d̂‖ < d_succ):
-a `margin` (m) is added to ‖d̂‖ before the comparison, and with `closest_approach` the RPS also
+a `margin` (m) is added to ‖d̂‖ before the comparison (`point_margin` instead while the estimate
+says the contact is a point: a CPM places a point contact more accurately than a line's middle,
+docs/index.md, "Delivering the object"), and with `closest_approach` the RPS also
 stops inside d_succ as soon as ‖d̂‖ has risen `rise` above its smallest value: it has passed its
 closest approach, so pushing on would only move the contact point away again. With
 `stall_time` it also stops inside d_succ once ‖d̂‖ has not fallen by `rise` for that long: the
@@ -28,7 +30,9 @@ All three are plain functions here; `ReactivePushingController` applies them whe
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
+from drake_push.sensing.tactile_profile import ContactType
 from drake_push.validation import check, check_bool, check_non_negative, check_positive
 
 
@@ -39,6 +43,9 @@ class StopRule:
     margin: float = 0.0
     """Added to ‖d̂‖ before comparing with d_succ (m): stop when ‖d̂‖ + margin (+ k·σ_l) <
     d_succ."""
+    point_margin: Optional[float] = None
+    """The margin (m) while the estimated contact type is a point (None: `margin` for every
+    type)."""
     closest_approach: bool = False
     """Inside d_succ, also stop once ‖d̂‖ has risen `rise` above its smallest value so far."""
     rise: float = 0.002
@@ -49,9 +56,17 @@ class StopRule:
 
     def validate(self) -> None:
         check_non_negative("rps.stop.margin", self.margin)
+        if self.point_margin is not None:
+            check_non_negative("rps.stop.point_margin", self.point_margin)
         check_bool("rps.stop.closest_approach", self.closest_approach)
         check_positive("rps.stop.rise", self.rise)
         check_non_negative("rps.stop.stall_time", self.stall_time)
+
+    def margin_for(self, contact_type: int) -> float:
+        """The margin (m) for an estimated contact of `contact_type` (ContactType value)."""
+        if self.point_margin is not None and int(round(contact_type)) == ContactType.POINT:
+            return self.point_margin
+        return self.margin
 
 
 def next_progress(dist: float, progress: tuple[float, float], t: float,
@@ -64,15 +79,16 @@ def next_progress(dist: float, progress: tuple[float, float], t: float,
 
 def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
                 sigma: float = 0.0, uncertainty: "UncertaintyAwareParams | None" = None,
-                stalled_for: float = 0.0) -> bool:
+                stalled_for: float = 0.0, contact_type: int = ContactType.LINE) -> bool:
     """Whether the RPS stops at this update: ‖d̂‖ = `dist` (m), `closest` the smallest ‖d̂‖
     of the earlier updates in contact (m; inf before any), σ_l = `sigma` (m) used only with an
     enabled `uncertainty`, `stalled_for` the time (s) since ‖d̂‖ last fell by `rise`
-    (`next_progress`). Never stops on a non-finite σ_l nor on one above hold_sigma."""
+    (`next_progress`), `contact_type` the estimated ContactType (which margin applies). Never
+    stops on a non-finite σ_l nor on one above hold_sigma."""
     use_sigma = uncertainty is not None and uncertainty.enabled
     if use_sigma and speed_scale(sigma, uncertainty) == 0.0:
         return False
-    effective = dist + rule.margin + (stop_distance(0.0, sigma, uncertainty) if use_sigma
+    effective = dist + rule.margin_for(contact_type) + (stop_distance(0.0, sigma, uncertainty) if use_sigma
                                       else 0.0)
     if effective < d_succ:
         return True
