@@ -2,8 +2,9 @@
 # again on the robot's own pushes (two DAgger rounds of `drake-push dagger`, models/README.md);
 # the RPS stops on the estimate only when it is 2.5 cm inside the paper's 5 cm (rps.stop.margin)
 # or, inside 5 cm, once the estimate has passed its closest approach (rps.stop.closest_approach);
-# 1 cm inside while the CPM says the contact is a point (rps.stop.point_margin): it places a
-# point contact to about 0.5 cm and a line's middle to 3.5-6.4 cm, so only the line needs 2.5 cm.
+# 1 cm inside while the CPM says the contact is a point (rps.stop.point_margin): in the loop it
+# places the cylinder's contact to about 0.5 cm and the boxes' lines to 3.5-6.4 cm (l RMSE on
+# paper-nt), so only a line needs 2.5 cm.
 # On the paper objects that costs no delivery; on new shapes it does (family-test 14 against 17
 # of 48), and `--override rps.stop.point_margin=null` gives one margin for every type.
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a

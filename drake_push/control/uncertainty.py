@@ -88,8 +88,8 @@ def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
     use_sigma = uncertainty is not None and uncertainty.enabled
     if use_sigma and speed_scale(sigma, uncertainty) == 0.0:
         return False
-    effective = dist + rule.margin_for(contact_type) + (stop_distance(0.0, sigma, uncertainty) if use_sigma
-                                      else 0.0)
+    sigma_margin = stop_distance(0.0, sigma, uncertainty) if use_sigma else 0.0
+    effective = dist + rule.margin_for(contact_type) + sigma_margin
     if effective < d_succ:
         return True
     if dist >= d_succ:
