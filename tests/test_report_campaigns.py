@@ -47,9 +47,9 @@ def make_series(l_true, l_centre, l_hat, n=20, untouched=2, min_d=0.03):
 
 
 def add(store, obj, friction, target, *, paper=True, true=True, end="stopped", min_d=0.03,
-        l_true=0.10, l_centre=0.12, l_hat=0.07, kind=0.9, centre_in_summary=True):
+        l_true=0.10, l_centre=0.12, l_hat=0.07, kind=0.9, centre_in_summary=True, overrides=()):
     """A finished LiDAR trial on `obj` (a path) with `friction` ("OG,OR" or a set name)."""
-    spec = TrialSpec("lidar", str(obj), friction, tuple(target), 0, ())
+    spec = TrialSpec("lidar", str(obj), friction, tuple(target), 0, tuple(overrides))
     pair = [float(v) for v in friction.split(",")] if "," in friction else [0.3, 0.35]
     summary = TrialSummary(
         system="lidar", object=str(obj), friction=pair, target=list(target), success=true,
@@ -262,3 +262,15 @@ def test_a_model_folder_named_model_is_named_with_its_parent(tmp_path):
     assert [e.model for e in evaluations] == ["round_1/model", "round_2/model"]
     assert sorted(e.condition for e in evaluations) == ["LiDAR TT (round_1/model)",
                                                        "LiDAR TT (round_2/model)"]
+
+
+def test_same_model_told_apart_by_overrides(campaigns, tmp_path):
+    # one model run again with a controller override (and its folder given by --model, which
+    # is the model's name, not an override's): "(lidar_paper, rps.heading_lookahead=0.2)"
+    twin = tmp_path / "lookahead"
+    add(TrialStore(twin), "box", "mu1", (1.0, 0.0),
+        overrides=[("cpm.model_dir", "elsewhere/lidar_paper"), ("rps.heading_lookahead", 0.2)])
+    write_info(twin, "LiDAR TT", "paper-tt", "elsewhere/lidar_paper", "aa" * 32)
+    names = [e.condition for e in load_evaluations(
+        [campaigns[("paper-tt", "lidar_paper")], twin])]
+    assert names == ["LiDAR TT (lidar_paper)", "LiDAR TT (lidar_paper, rps.heading_lookahead=0.2)"]

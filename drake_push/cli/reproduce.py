@@ -40,7 +40,7 @@ def register(subparsers) -> None:
         "report", help="tables and figures of evaluation folders, beside the paper's numbers",
         description="Write REPORT_DIR/report.md and PNG figures from evaluation folders "
                     "(any campaigns, systems and models; two folders of one condition are told "
-                    "apart by their CPM models).")
+                    "apart by their CPM models, else by their --override's).")
     report_parser.add_argument("folders", nargs="+", type=Path, metavar="DIR")
     report_parser.add_argument("--out", type=Path, required=True, metavar="REPORT_DIR")
     report_parser.add_argument("--group-by", choices=GROUP_BY, default="none",

@@ -3,9 +3,10 @@
 or from its trials' systems and targets (`drake_push.experiments.paper.condition_of_specs`).
 Two folders of one condition run with different CPM models (evaluation.json "model") are told
 apart by the model's folder name, e.g. "LiDAR TT (lidar_family)"; the paper's figures are still
-those of "LiDAR TT" (`Evaluation.paper_condition`). No-contact recordings (overrides
-`world.placement.*`) are skipped. Every trial file is read once, and only the series the report
-uses (SERIES_KEYS).
+those of "LiDAR TT" (`Evaluation.paper_condition`). Folders of one model are told apart by
+their `--override`s, e.g. "LiDAR NT (cpm_dagger, rps.heading_lookahead=0.1)". No-contact
+recordings (overrides `world.placement.*`) are skipped. Every trial file is read once, and only
+the series the report uses (SERIES_KEYS).
 
 Each evaluation also has a campaign, a sensor and a model (`group_of`), by which the report can
 table its conditions in groups (`drake-push report --group-by`, GROUP_BY).
@@ -27,7 +28,7 @@ from drake_push.experiments.paper import (
     is_no_contact,
     target_set_of,
 )
-from drake_push.experiments.spec import TrialSpec
+from drake_push.experiments.spec import TrialSpec, json_value
 from drake_push.experiments.store import TrialStore, read_trial
 from drake_push.experiments.summary import TrialSummary, paper_success, true_success
 from drake_push.report.cells import shape_class, trial_cell
@@ -139,6 +140,16 @@ class Evaluation:
         return folder.name
 
     @property
+    def overrides(self) -> str:
+        """The overrides every trial was run with (`drake-push evaluate --override`), as
+        "path=value, ..."; "" for none. The model folder (`--model`) is `model`'s, not here."""
+        shared = None
+        for trial in self.trials:
+            pairs = [(p, json_value(v)) for p, v in trial.spec.overrides if p != "cpm.model_dir"]
+            shared = pairs if shared is None else [o for o in shared if o in pairs]
+        return ", ".join(f"{p}={v}" for p, v in shared or [])
+
+    @property
     def model_digest(self) -> str:
         """8 hex digits of the model files' sha256 (evaluation.json), "" without them."""
         model = self.info.get("model") or {}
@@ -225,14 +236,18 @@ def load_evaluation(folder) -> Evaluation:
 
 def _tell_apart(evaluations) -> None:
     """Renames evaluations of one condition after their models ("LiDAR TT (lidar_family)"),
-    with the models' digests where their folder names agree. ValueError naming the folders if
-    the models do not tell them apart (the same model, or none)."""
+    with the models' digests where their folder names agree, and after their overrides where
+    the model is the same ("LiDAR NT (cpm_dagger, rps.heading_lookahead=0.2)"). ValueError
+    naming the folders if none of these tells them apart."""
     def distinct(names):
         return all(names) and len(set(names)) == len(names)
 
     names = [e.model for e in evaluations]
     if not distinct(names):
         names = [f"{e.model} {e.model_digest}".strip() if e.model_digest else ""
+                 for e in evaluations]
+    if not distinct(names):  # one model, run with different --override's
+        names = [", ".join(filter(None, [e.model, e.overrides])) or "no overrides"
                  for e in evaluations]
     if not distinct(names):
         first, second = evaluations[:2]
@@ -246,8 +261,9 @@ def _tell_apart(evaluations) -> None:
 def load_evaluations(folders) -> list[Evaluation]:
     """`load_evaluation` of each folder, in condition order (`condition_sort_key` of the
     paper's condition, then the name). Folders of one condition are told apart by their CPM
-    models (`Evaluation.model`); ValueError if no folder is given or two folders of one
-    condition have the same model or none (naming both)."""
+    models (`Evaluation.model`), else by their overrides (`Evaluation.overrides`); ValueError
+    if no folder is given or two folders of one condition have the same model and overrides
+    (naming both)."""
     folders = list(folders)
     if not folders:
         raise ValueError("the report needs at least one evaluation folder")
