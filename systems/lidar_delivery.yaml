@@ -7,13 +7,18 @@
 # paper-nt), so only a line needs 2.5 cm.
 # On the paper objects that costs no delivery; on new shapes it does (family-test 14 against 17
 # of 48), and `--override rps.stop.point_margin=null` gives one margin for every type.
+# The heading error is measured to a point 10 cm beyond the target (rps.heading_lookahead): at a
+# few cm out the paper's law turns the robot by atan(e/‖d‖) on an estimate error e, which pivoted
+# the box off the bumper in the pushes that timed out 5-7 cm short of their targets (0.1 m chosen
+# on paper-val: 36/36 delivered, against 34/36 without it, 35/36 with 0.2 m, 28/36 with 0.4 m).
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a
 # lateral error e of the estimate (docs/index.md, "Delivering the object").
-description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS stopping 2.5 cm (a point contact: 1 cm) inside the target or at its closest approach"
+description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS heading 10 cm beyond the target, stopping 2.5 cm (a point contact: 1 cm) inside it or at its closest approach"
 contact_source: lidar
 cpm:
   model_dir: cpm_dagger
 rps:
+  heading_lookahead: 0.1
   stop:
     margin: 0.025
     point_margin: 0.01

@@ -13,6 +13,7 @@ from drake_push.control import (
     RpsParams,
     adaptive_rate,
     contact_point_error,
+    heading_error,
     next_mode,
     rps_twist,
     wrap_angle,
@@ -127,6 +128,35 @@ def test_gamma_is_clipped_for_targets_behind():
     assert right[2] == pytest.approx(-v_star / math.tan(0.05) / 0.2)
 
 
+LOOKAHEAD = dataclasses.replace(P, heading_lookahead=0.2)
+
+
+def test_heading_lookahead_by_hand():
+    # Base at the origin facing +y (θ = π/2), contact point at p_C = (0.30, 0) in R, i.e.
+    # (0, 0.30) in W; target (−0.03, 0.35): d = (−0.03, 0.05) in W = (0.05, 0.03) in R
+    # (forward, lateral). Paper: γ = atan2(0.03, 0.05) = 0.5404; r = 0.2: atan2(0.03, 0.25).
+    pose, target, d = [0.0, 0.0, math.pi / 2], [-0.03, 0.35], np.array([-0.03, 0.05])
+    assert heading_error(d, math.pi / 2, P) == pytest.approx(math.atan2(0.03, 0.05))
+    assert heading_error(d, math.pi / 2, LOOKAHEAD) == pytest.approx(math.atan2(0.03, 0.25))
+    # ‖d‖ = 0.0583 < d_th: v_x = v* = 0.1·‖d‖, ω = v_x·tan γ / L = v_x·(0.03/0.25)/0.2.
+    v_star = 0.1 * math.hypot(0.03, 0.05)
+    np.testing.assert_allclose(rps_twist(pose, 0.0, target, RpsMode.NORMAL, LOOKAHEAD),
+                               [v_star, 0.0, v_star * 0.12 / 0.2], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(rps_twist(pose, 0.0, target, RpsMode.NORMAL, P),
+                               [v_star, 0.0, v_star * 0.6 / 0.2], rtol=1e-12, atol=1e-15)
+
+
+def test_heading_lookahead_leaves_far_targets_and_targets_behind():
+    # 3 m ahead and 1 m left: atan2(1, 3.2) against atan2(1, 3), within 0.02 rad.
+    far = np.array([3.0, 1.0])
+    assert heading_error(far, 0.0, LOOKAHEAD) == pytest.approx(math.atan2(1.0, 3.2))
+    assert abs(heading_error(far, 0.0, LOOKAHEAD) - heading_error(far, 0.0, P)) < 0.02
+    # A target behind still turns the robot towards it, clipped as the paper's law is.
+    v_star = 0.1 * math.hypot(3.3, 0.01)
+    left = rps_twist([0, 0, 0], 0.0, [-3.0, 0.01], RpsMode.NORMAL, LOOKAHEAD)
+    assert left[2] == pytest.approx(v_star / math.tan(0.05) / 0.2)
+
+
 def test_fixed_speed_modes():
     pose, target = [0.5, -1.0, 2.0], [3.0, 3.0]
     np.testing.assert_array_equal(rps_twist(pose, 0.1, target, RpsMode.APPROACH, P), [0.01, 0, 0])
@@ -189,6 +219,7 @@ def test_nps_never_slides_nor_realigns():
     ("d_succ", 0.0, "> 0"),
     ("eta", -1.0, ">= 0"),
     ("creep_speed", -0.01, ">= 0"),
+    ("heading_lookahead", -0.1, ">= 0"),
     ("l_mr", 0.3, "l_cr"),
     ("zeta", 11.0, "eta"),
     ("beta", float("nan"), "finite"),

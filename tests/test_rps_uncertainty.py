@@ -236,7 +236,7 @@ def test_conditions_name_the_estimator_and_stop_variants():
     assert condition_name("lidar_delivery", "NT") == "LiDAR delivery NT"   # a shipped system
 
 
-def test_the_delivery_system_differs_from_lidar_in_its_stop_and_its_model():
+def test_the_delivery_system_differs_from_lidar_in_its_stop_heading_and_model():
     from drake_push.resources import data_dir
     from drake_push.station.config import load_system_config  # noqa: I001
 
@@ -245,7 +245,9 @@ def test_the_delivery_system_differs_from_lidar_in_its_stop_and_its_model():
     assert delivery.rps.stop == StopRule(margin=0.025, point_margin=0.01, closest_approach=True)
     assert (delivery.rps.stop.margin_for(ContactType.LINE),
             delivery.rps.stop.margin_for(ContactType.POINT)) == (0.025, 0.01)
-    assert dataclasses.replace(delivery.rps, stop=StopRule()) == lidar.rps
+    # the heading measured to 10 cm beyond the target (rps.heading_lookahead)
+    assert delivery.rps.heading_lookahead == 0.1 and lidar.rps.heading_lookahead == 0.0
+    assert dataclasses.replace(delivery.rps, stop=StopRule(), heading_lookahead=0.0) == lidar.rps
     # the CPM trained on its own pushes (models/cpm_dagger), shipped beside the paper's models/cpm
     assert delivery.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger"
     assert dataclasses.replace(delivery.cpm, model_dir="") == lidar.cpm

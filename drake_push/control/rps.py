@@ -61,6 +61,13 @@ class RpsParams:
         which would turn the robot away from a target behind it; clipping at π/2 − 0.05 keeps
         tan γ ≤ cot(0.05) ≈ 20 with the sign of the heading error (the downstream angular
         limit of 0.15 rad/s saturates long before).
+    heading_lookahead: r (m), a point r ahead of the target along the base's x axis that the
+        heading error is measured to, γ = K_h·atan2(d_y, d_x + r) with d in the base frame
+        (K_h·(θ* − θ) when r = 0, the paper's law). Near the target the paper's γ turns by
+        atan(e/‖d‖) for a lateral error e of the contact point, so an estimate that wanders by
+        3 cm at 5 cm out turns the robot by 0.5 rad while v_x = K_v‖d‖ has all but stopped it,
+        and the box pivots off the bumper (docs/index.md, "Delivering the object"); with r the
+        turn is atan(e/(‖d‖ + r)). 0 (off) by default.
     realignment: enable the Realignment state. adaptive: enable the adaptive rate. The NPS
         baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
     control_period: period (s) of the controller update.
@@ -86,6 +93,7 @@ class RpsParams:
     creep_speed: float = 0.01
     contact_x: float = BUMPER_FACE_X
     gamma_max: float = math.pi / 2 - 0.05
+    heading_lookahead: float = 0.0
     realignment: bool = True
     adaptive: bool = True
     control_period: float = 0.1
@@ -110,7 +118,7 @@ class RpsParams:
             if not getattr(self, name) > 0:
                 _fail(name, getattr(self, name), "> 0")
         non_negative = ("eta", "zeta", "beta", "k", "d_th", "a_r_max", "approach_speed",
-                        "creep_speed")
+                        "creep_speed", "heading_lookahead")
         for name in non_negative:
             if not getattr(self, name) >= 0:
                 _fail(name, getattr(self, name), ">= 0")
@@ -172,9 +180,19 @@ def adaptive_rate(l: float, dist: float, p: RpsParams) -> float:
     return (p.zeta + (p.eta - p.zeta) / (1.0 + math.exp(exponent))) * float(np.sign(l))
 
 
+def heading_error(d: np.ndarray, theta: float, p: RpsParams) -> float:
+    """γ (rad), the heading error of the law for the contact point's error d (world, m) and the
+    base yaw θ (rad): K_h·wrap(atan2(d) − θ), or with `p.heading_lookahead` = r > 0,
+    K_h·atan2(d_y, d_x + r) for d in the base frame. Before the clip to ±gamma_max."""
+    if p.heading_lookahead == 0.0:
+        return p.k_h * wrap_angle(math.atan2(d[1], d[0]) - theta)
+    c, s = math.cos(theta), math.sin(theta)
+    forward, lateral = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+    return p.k_h * math.atan2(lateral, forward + p.heading_lookahead)
+
+
 def _heading_tan(d: np.ndarray, theta: float, p: RpsParams) -> float:
-    theta_star = math.atan2(d[1], d[0])
-    gamma = p.k_h * wrap_angle(theta_star - theta)
+    gamma = heading_error(d, theta, p)
     return math.tan(min(max(gamma, -p.gamma_max), p.gamma_max))
 
 
