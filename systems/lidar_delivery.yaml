@@ -9,7 +9,7 @@
 # of 48), and `--override rps.stop.point_margin=null` gives one margin for every type.
 # The heading error is measured to a point 10 cm beyond the target (rps.heading_lookahead): at a
 # few cm out the paper's law turns the robot by atan(e/‖d‖) on an estimate error e, which pivoted
-# the box off the bumper in the pushes that timed out 5-7 cm short of their targets (0.1 m chosen
+# the box off the bumper in the pushes that timed out 4.8-6.1 cm from their targets (0.1 m chosen
 # on paper-val: 36/36 delivered, against 34/36 without it, 35/36 with 0.2 m, 28/36 with 0.4 m).
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a
 # lateral error e of the estimate (docs/index.md, "Delivering the object").
