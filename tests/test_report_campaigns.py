@@ -266,11 +266,12 @@ def test_a_model_folder_named_model_is_named_with_its_parent(tmp_path):
 
 def test_same_model_told_apart_by_overrides(campaigns, tmp_path):
     # one model run again with a controller override (and its folder given by --model, which
-    # is the model's name, not an override's): "(lidar_paper, rps.heading_lookahead=0.2)"
+    # is the model's name, not an override's): "(lidar_paper [rps.heading_lookahead=0.2])"
     twin = tmp_path / "lookahead"
     add(TrialStore(twin), "box", "mu1", (1.0, 0.0),
         overrides=[("cpm.model_dir", "elsewhere/lidar_paper"), ("rps.heading_lookahead", 0.2)])
     write_info(twin, "LiDAR TT", "paper-tt", "elsewhere/lidar_paper", "aa" * 32)
     names = [e.condition for e in load_evaluations(
         [campaigns[("paper-tt", "lidar_paper")], twin])]
-    assert names == ["LiDAR TT (lidar_paper)", "LiDAR TT (lidar_paper, rps.heading_lookahead=0.2)"]
+    assert sorted(names) == ["LiDAR TT (lidar_paper [rps.heading_lookahead=0.2])",
+                             "LiDAR TT (lidar_paper)"]   # the trials' "[path=value]" form

@@ -65,9 +65,9 @@ class RpsParams:
         heading error is measured to, γ = K_h·atan2(d_y, d_x + r) with d in the base frame
         (K_h·(θ* − θ) when r = 0, the paper's law). Near the target the paper's γ turns by
         atan(e/‖d‖) for a lateral error e of the contact point, so an estimate that wanders by
-        3 cm at 5 cm out turns the robot by 0.5 rad while v_x = K_v‖d‖ has all but stopped it,
-        and the box pivots off the bumper (docs/index.md, "Delivering the object"); with r the
-        turn is atan(e/(‖d‖ + r)). 0 (off) by default.
+        3 cm at 5 cm out sets γ to 0.5 rad while v_x = K_v‖d‖ has all but stopped the robot,
+        which turns it and pivots the box off the bumper (docs/index.md, "Delivering the
+        object"); with r, γ is atan(e/(‖d‖ + r)). 0 (off) by default.
     realignment: enable the Realignment state. adaptive: enable the adaptive rate. The NPS
         baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
     control_period: period (s) of the controller update.

@@ -4,7 +4,7 @@ or from its trials' systems and targets (`drake_push.experiments.paper.condition
 Two folders of one condition run with different CPM models (evaluation.json "model") are told
 apart by the model's folder name, e.g. "LiDAR TT (lidar_family)"; the paper's figures are still
 those of "LiDAR TT" (`Evaluation.paper_condition`). Folders of one model are told apart by
-their `--override`s, e.g. "LiDAR NT (cpm_dagger, rps.heading_lookahead=0.1)". No-contact
+their `--override`s, e.g. "LiDAR NT (cpm_dagger [rps.heading_lookahead=0.1])". No-contact
 recordings (overrides `world.placement.*`) are skipped. Every trial file is read once, and only
 the series the report uses (SERIES_KEYS).
 
@@ -28,7 +28,7 @@ from drake_push.experiments.paper import (
     is_no_contact,
     target_set_of,
 )
-from drake_push.experiments.spec import TrialSpec, json_value
+from drake_push.experiments.spec import TrialSpec, overrides_text
 from drake_push.experiments.store import TrialStore, read_trial
 from drake_push.experiments.summary import TrialSummary, paper_success, true_success
 from drake_push.report.cells import shape_class, trial_cell
@@ -140,14 +140,14 @@ class Evaluation:
         return folder.name
 
     @property
-    def overrides(self) -> str:
-        """The overrides every trial was run with (`drake-push evaluate --override`), as
-        "path=value, ..."; "" for none. The model folder (`--model`) is `model`'s, not here."""
+    def overrides(self) -> tuple:
+        """The (path, value) overrides every trial was run with (`drake-push evaluate
+        --override`); () for none. The model folder (`--model`) is `model`'s, not here."""
         shared = None
         for trial in self.trials:
-            pairs = [(p, json_value(v)) for p, v in trial.spec.overrides if p != "cpm.model_dir"]
+            pairs = [o for o in trial.spec.overrides if o[0] != "cpm.model_dir"]
             shared = pairs if shared is None else [o for o in shared if o in pairs]
-        return ", ".join(f"{p}={v}" for p, v in shared or [])
+        return tuple(shared or ())
 
     @property
     def model_digest(self) -> str:
@@ -237,7 +237,7 @@ def load_evaluation(folder) -> Evaluation:
 def _tell_apart(evaluations) -> None:
     """Renames evaluations of one condition after their models ("LiDAR TT (lidar_family)"),
     with the models' digests where their folder names agree, and after their overrides where
-    the model is the same ("LiDAR NT (cpm_dagger, rps.heading_lookahead=0.2)"). ValueError
+    the model is the same ("LiDAR NT (cpm_dagger [rps.heading_lookahead=0.2])"). ValueError
     naming the folders if none of these tells them apart."""
     def distinct(names):
         return all(names) and len(set(names)) == len(names)
@@ -247,7 +247,7 @@ def _tell_apart(evaluations) -> None:
         names = [f"{e.model} {e.model_digest}".strip() if e.model_digest else ""
                  for e in evaluations]
     if not distinct(names):  # one model, run with different --override's
-        names = [", ".join(filter(None, [e.model, e.overrides])) or "no overrides"
+        names = [(e.model + overrides_text(e.overrides)).strip() or "no overrides"
                  for e in evaluations]
     if not distinct(names):
         first, second = evaluations[:2]
