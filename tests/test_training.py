@@ -305,8 +305,11 @@ def test_train_command_writes_the_model_folder(tmp_path, capfd):
 
 def test_train_from_dataset_errors(tmp_path):
     data_file = _dataset(tmp_path)
-    with pytest.raises(ValueError, match="has no 'sonar_descriptor' windows .* lidar_descriptor"):
+    with pytest.raises(ValueError, match="descriptor must be one of lidar, .* got 'sonar'"):
         train_from_dataset(data_file, tmp_path / "m", "sonar", _config(epochs=1))
+    with pytest.raises(ValueError, match="has no 'lidar_end_x' windows .* its descriptor keys: "
+                                         "lidar_descriptor, rgbd_descriptor"):
+        train_from_dataset(data_file, tmp_path / "m", "lidar_end_x", _config(epochs=1))
     with pytest.raises(ValueError, match="must hold exactly one .npz file, found 0"):
         train_from_dataset(tmp_path / "train", tmp_path / "m", "lidar", _config(epochs=1))
     with pytest.raises(ValueError, match="does not exist"):

@@ -11,6 +11,8 @@ prints the 1σ / 2σ coverage before, after and cross-fitted by trial parity.
 import argparse
 from pathlib import Path
 
+from drake_push.perception.dataset import parse_series_key
+
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Adds the `calibrate` command to an argparse subparsers object; returns its parser."""
@@ -26,7 +28,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, required=True, metavar="MODEL_DIR",
                         help="folder for the calibrated model (may be --model)")
     parser.add_argument("--descriptor", default="lidar",
-                        help="which descriptor's windows: lidar or rgbd (default: lidar)")
+                        help="which descriptor's windows: lidar or rgbd, or lidar_end_x / "
+                             "rgbd_end_x for a model on the ends (default: lidar)")
     parser.set_defaults(func=cmd_calibrate)
     return parser
 
@@ -41,8 +44,7 @@ def cmd_calibrate(args) -> int:
     # lazy: recalibration imports torch (≈ 1 s), which no other command's parser should pay for
     from drake_push.perception.recalibration import FIGURE, calibrate_model_dir
 
-    if args.descriptor.removesuffix("_descriptor") not in ("lidar", "rgbd"):
-        raise ValueError(f"--descriptor must be lidar or rgbd, got {args.descriptor!r}")
+    parse_series_key(args.descriptor)  # a ValueError listing the accepted names
     report = calibrate_model_dir(args.model, args.data, args.out, args.descriptor)
     fitted = report["fitted_on"]
     print(f"σ_l scale {report['sigma_scale']:.4f}, fitted on {fitted['windows']} validation "

@@ -31,6 +31,7 @@ from drake_push.experiments.paper import (
     preset_specs,
 )
 from drake_push.experiments.spec import grid_specs, with_overrides
+from drake_push.perception.dataset import FEATURES, SENSOR_KINDS, series_key
 
 
 def register(subparsers) -> None:
@@ -78,6 +79,14 @@ def register(subparsers) -> None:
                          help="campaign folders of the validation split (e.g. paper-val)")
     dataset.add_argument("--out", type=Path, required=True, help="the .npz file to write")
     dataset.add_argument("--window", type=positive_int, default=20)
+    dataset.add_argument("--sensors", nargs="+", choices=SENSOR_KINDS, default=list(SENSOR_KINDS),
+                         help="whose windows to build (default: both); a sensor that some "
+                              "trials of a split did not record must be left out")
+    dataset.add_argument("--feature", choices=FEATURES, default="norm",
+                         help="what each window row holds: the paper's norms (keys "
+                              "lidar_descriptor, rgbd_descriptor) or the ends' x in the base "
+                              "frame (lidar_end_x, rgbd_end_x; train with --descriptor "
+                              "lidar_end_x) (default: norm)")
     dataset.set_defaults(func=cmd_dataset)
 
 
@@ -146,7 +155,9 @@ def cmd_dataset(args) -> int:
     for folder in (*args.train, *args.val):
         if not folder.is_dir():
             raise ValueError(f"campaign folder {str(folder)!r} does not exist")
-    metadata = build_dataset(args.train, args.val, args.out, window=args.window)
+    keys = tuple(series_key(kind, args.feature) for kind in args.sensors)
+    metadata = build_dataset(args.train, args.val, args.out, descriptor_keys=keys,
+                             window=args.window)
     for key, counts in metadata["counts"].items():
         print(f"{key}: {counts}")
     print(f"wrote {args.out}")

@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 
 from drake_push.arguments import non_negative_float, non_negative_int, positive_float, positive_int
+from drake_push.perception.dataset import parse_series_key
 from drake_push.station.config import load_system_config
 
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
@@ -36,8 +37,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     train.add_argument("--out", type=Path, required=True, metavar="MODEL_DIR",
                        help="folder for cle.pt, cte.pt, model.json and training_curves.png")
     train.add_argument("--descriptor", default="lidar",
-                       help="which descriptor's windows to train on: lidar or rgbd "
-                            "(default: lidar)")
+                       help="which descriptor's windows to train on: lidar or rgbd (the "
+                            "norms), or lidar_end_x / rgbd_end_x (the ends' x, from a dataset "
+                            "built with --feature end_x) (default: lidar)")
     add_training_arguments(train)
     train.add_argument("--system", default=None,
                        help="system name or YAML whose sensors.descriptor the dataset was "
@@ -122,8 +124,7 @@ def cmd_train(args) -> int:
     # lazy: training imports torch (≈ 1 s), which no other command's parser should pay for
     from drake_push.perception.training import train_from_dataset
 
-    if args.descriptor.removesuffix("_descriptor") not in ("lidar", "rgbd"):
-        raise ValueError(f"--descriptor must be lidar or rgbd, got {args.descriptor!r}")
+    parse_series_key(args.descriptor)  # a ValueError listing the accepted names
     descriptor_config = None
     if args.system is not None:
         descriptor_config = load_system_config(args.system).sensors.descriptor

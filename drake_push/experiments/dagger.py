@@ -27,6 +27,7 @@ validation metrics of the model trained after it.
 """
 
 import dataclasses
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ from drake_push.experiments.reproduce import training_collection_specs
 from drake_push.experiments.spec import with_overrides
 from drake_push.experiments.store import load_campaign
 from drake_push.io import write_text_atomic
+from drake_push.perception.dataset import series_key
 
 
 @dataclass
@@ -102,7 +104,21 @@ class DaggerPlan:
                     raise ValueError(f"dagger --{name} folder {str(folder)!r} does not exist")
         if self.start_model is not None and not (Path(self.start_model) / "model.json").is_file():
             raise ValueError(f"dagger start model {str(self.start_model)!r} has no model.json")
+        self.descriptor_key  # a start model of an unknown feature is a ValueError
         return self
+
+    @property
+    def descriptor_key(self) -> str:
+        """The LiDAR series every round trains on: the start model's feature ('norm', the
+        shipped CPM's, or 'end_x'), e.g. 'lidar_descriptor'."""
+        feature = "norm"
+        if self.start_model is not None:
+            path = Path(self.start_model) / "model.json"
+            try:
+                feature = json.loads(path.read_text())["descriptor"].get("feature", "norm")
+            except (OSError, ValueError, KeyError, AttributeError, TypeError) as error:
+                raise ValueError(f"dagger start model {path} is unreadable: {error}") from None
+        return series_key("lidar", feature)
 
 
 @dataclass
@@ -237,10 +253,10 @@ def run_dagger(plan: DaggerPlan, out, executor_factory, progress: bool = True) -
         start = time.perf_counter()
         if not windows.is_file():
             build_dataset([*plan.expert, *pushes], plan.val, windows,
-                          descriptor_keys=("lidar_descriptor",))
+                          descriptor_keys=(plan.descriptor_key,))
         model_dir = folder / "model"
         if not (model_dir / "model.json").is_file():
-            train_from_dataset(windows, model_dir, "lidar", training)
+            train_from_dataset(windows, model_dir, plan.descriptor_key, training)
         result.wall_time_s["dataset + train"] = round(time.perf_counter() - start, 1)
         metadata = read_sidecar(model_dir)  # model.json: counts and metrics, no weights
         counts = metadata.get("data", {}).get("counts", {})

@@ -5,7 +5,8 @@
       cle_1.pt …  a deep ensemble's further CLEs (cle_1 … cle_{K-1}; none without an ensemble)
       cte.pt      torch state_dict of the Contact Type Estimator
       model.json  format, architecture, the sha256 of every .pt file, class names, scalers,
-                  descriptor (DescriptorConfig fields, S, window, kind), uncertainty (method,
+                  descriptor (DescriptorConfig fields, S, window, kind, feature; a folder
+                  without the feature reads the norms), uncertainty (method,
                   members, σ floor, σ scale), data (file, sha256, counts), training settings and
                   history, validation metrics
 
@@ -248,7 +249,8 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
         d = _field(sidecar, json_path, "descriptor")
         descriptor = DescriptorSpec(config=dict(_field(sidecar, json_path, "descriptor", "config")),
                                     S=int(d["S"]), window=int(d["window"]),
-                                    kind=str(d["kind"])).validate()
+                                    kind=str(d["kind"]),
+                                    feature=str(d.get("feature", "norm"))).validate()
         input_scaler = MinMaxScaler.from_dict(_field(sidecar, json_path, "scalers", "input"))
         l_scaler = MinMaxScaler.from_dict(_field(sidecar, json_path, "scalers", "l"))
         arch = _field(sidecar, json_path, "architecture")

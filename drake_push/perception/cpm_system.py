@@ -88,7 +88,11 @@ class ContactPerceptionModule(LeafSystem):
         - contact_sigma
 
     Input port:
-        descriptor: the S (12) proximity-vector norms (m) of the newest sensor frame. Drake
+        descriptor: the S (12) values of the newest sensor frame the model was trained on
+            (`model.descriptor.feature`): the proximity-vector norms (m; the sensors'
+            `*_descriptor` output), or for a model on the ends (feature 'end_x') the x of each
+            proximity vector's end in the base frame R (m; `*_end_x`). `SENSOR_OUTPUT` names
+            which; the station connects it. Drake
             itself refuses a source of another size (a RuntimeError from
             `DiagramBuilder.Connect` or `FixValue` naming both sizes); a NaN or inf descriptor
             is a ValueError at the update (the descriptor functions never produce one).
@@ -130,6 +134,7 @@ class ContactPerceptionModule(LeafSystem):
         if problem is not None:
             raise DescriptorMismatchError(f"the CPM model does not fit this system: {problem}")
         self.model = model
+        self.SENSOR_OUTPUT = "end_x" if model.descriptor.feature == "end_x" else "descriptor"
         self.period = float(period)
         self.offset = float(offset)
         self.warmup = warmup
@@ -151,7 +156,8 @@ class ContactPerceptionModule(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
 
     SENSOR_OUTPUT = "descriptor"
-    """The VisualSensors output its one input reads (`lidar_descriptor` / `rgbd_descriptor`)."""
+    """The VisualSensors output its one input reads: `<sensor>_descriptor` (the norms), or
+    `<sensor>_end_x` for a model on the ends (set per instance from the model's feature)."""
 
     def get_descriptor_input_port(self):
         return self._descriptor_input

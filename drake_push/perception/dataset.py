@@ -7,6 +7,10 @@ descriptor per recorded sensor (`lidar_descriptor`, `rgbd_descriptor`, S = 12). 
 last step t: type (0 none, 1 point, 2 line) and l (m, lateral position on the bumper).
 Without contact l is defined as 0.0 m (the bumper's centre line, what the skin reports).
 
+A CPM reads one of two features of a sensor's frame (`FEATURES`): the paper's norms (series
+`<kind>_descriptor`) or the ends' x before the norm (series `<kind>_end_x`, m in the base frame R;
+`drake_push.sensing.descriptor.proximity_vectors`); `series_key` names the series of each.
+
 `drake_push.experiments.dataset.build_dataset` writes the windows of campaign folders to one
 .npz file; `load_dataset` reads it back.
 """
@@ -20,8 +24,39 @@ import numpy as np
 
 L_WITHOUT_CONTACT = 0.0
 """The l label (m) of a window whose last step has no contact."""
-DESCRIPTOR_KEYS = ("lidar_descriptor", "rgbd_descriptor")
 FORMAT = "drake-push contact dataset v1"
+DESCRIPTOR_KEYS = ("lidar_descriptor", "rgbd_descriptor")
+"""The series of the paper's feature, the norms, for each sensor (the default dataset keys)."""
+SENSOR_KINDS = ("lidar", "rgbd")
+FEATURES = ("norm", "end_x")
+"""What a CPM reads per column: 'norm', the paper's ‖P_end − P_start‖ (m), or 'end_x', the x in R
+of P_end itself (m), which tells a point in front of P_start from one behind it (docs/index.md,
+"The geometric estimator")."""
+_SERIES_SUFFIX = {"norm": "descriptor", "end_x": "end_x"}
+
+
+def series_key(kind: str, feature: str = "norm") -> str:
+    """The trial series (and dataset key) of a sensor kind's feature: ('lidar', 'norm') ->
+    'lidar_descriptor', ('lidar', 'end_x') -> 'lidar_end_x'."""
+    if kind not in SENSOR_KINDS:
+        raise ValueError(f"sensor kind must be one of {SENSOR_KINDS}, got {kind!r}")
+    if feature not in FEATURES:
+        raise ValueError(f"descriptor feature must be one of {FEATURES}, got {feature!r}")
+    return f"{kind}_{_SERIES_SUFFIX[feature]}"
+
+
+def parse_series_key(key: str) -> tuple[str, str]:
+    """(kind, feature) of a series key or a bare kind: 'lidar_end_x' -> ('lidar', 'end_x'),
+    'rgbd_descriptor' and 'rgbd' -> ('rgbd', 'norm'). Anything else is a ValueError listing
+    the accepted names."""
+    if key in SENSOR_KINDS:
+        return key, "norm"
+    for kind in SENSOR_KINDS:
+        for feature in FEATURES:
+            if key == series_key(kind, feature):
+                return kind, feature
+    accepted = [*SENSOR_KINDS, *(series_key(k, f) for k in SENSOR_KINDS for f in FEATURES)]
+    raise ValueError(f"descriptor must be one of {', '.join(accepted)}, got {key!r}")
 
 
 def build_windows(series_list, descriptor_key: str, window: int = 20, names=None):

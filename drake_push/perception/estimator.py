@@ -41,7 +41,13 @@ from drake_push.perception.cpm_system import cpm_step, single_torch_thread
 from drake_push.perception.models import CpmModel, DescriptorMismatchError, \
     descriptor_mismatch, predict_with_uncertainty
 from drake_push.perception.window import WARMUPS, push_descriptor
-from drake_push.sensing.descriptor import DescriptorConfig, edge_descriptor, proximity_descriptor
+from drake_push.sensing.descriptor import (
+    DescriptorConfig,
+    edge_descriptor,
+    edge_vectors,
+    proximity_descriptor,
+    proximity_vectors,
+)
 from drake_push.sensing.descriptor_systems import RgbdDescriptorConfig, rgbd_frame_edges
 from drake_push.sensing.segmentation import CameraModel, DepthSegmenter
 
@@ -158,8 +164,12 @@ class ContactEstimator:
 
     def descriptor(self, points_in_R) -> np.ndarray:
         """(S,) descriptor (m) of one frame's points in R: the LiDAR's proximity descriptor, or
-        the RGB-D edge descriptor of edge points."""
-        function = proximity_descriptor if self.kind == "lidar" else edge_descriptor
+        the RGB-D edge descriptor of edge points; for a model on the ends (feature 'end_x') the
+        proximity vectors' end x in R before the norm (m)."""
+        if self.model.descriptor.feature == "end_x":
+            function = proximity_vectors if self.kind == "lidar" else edge_vectors
+        else:
+            function = proximity_descriptor if self.kind == "lidar" else edge_descriptor
         return function(points_in_R, self.descriptor_config)
 
     def _assign(self, t: float, descriptor) -> list[tuple]:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_push.perception.dataset import FEATURES, SENSOR_KINDS, series_key
 from drake_push.perception.scaler import MinMaxScaler  # also re-exported from here
 from drake_push.sensing.descriptor import DescriptorConfig
 from drake_push.sensing.tactile import ContactType  # imports pydrake, which must precede torch
@@ -91,7 +92,7 @@ class HeteroscedasticCLE(LstmHead):
 
 UNCERTAINTY_METHODS = ("none", "ensemble", "heteroscedastic")
 """How a CPM estimates σ_l: not at all, by a deep ensemble's spread, by a variance head."""
-DESCRIPTOR_KINDS = ("lidar", "rgbd")
+DESCRIPTOR_KINDS = SENSOR_KINDS
 
 
 class DescriptorMismatchError(ValueError):
@@ -101,21 +102,31 @@ class DescriptorMismatchError(ValueError):
 @dataclass
 class DescriptorSpec:
     """The descriptor a CPM reads: the `DescriptorConfig` fields (ROI bounds and cell sizes, m),
-    S, the window length (descriptors) and the kind (lidar / rgbd) it was trained on."""
+    S, the window length (descriptors), the kind (lidar / rgbd) it was trained on and the
+    feature of each column (the paper's norm, or the end's x)."""
 
     config: dict
     """`dataclasses.asdict(DescriptorConfig)`: x_min ... z_max, g_x, g_y (m)."""
     S: int
     window: int = WINDOW
     kind: str = "lidar"
+    feature: str = "norm"
+    """'norm' (the paper's, series `<kind>_descriptor`) or 'end_x' (series `<kind>_end_x`):
+    `drake_push.perception.dataset.FEATURES`. A model.json without it is 'norm'."""
 
     @classmethod
     def from_config(cls, config: DescriptorConfig, kind: str = "lidar",
-                    window: int = WINDOW) -> "DescriptorSpec":
+                    window: int = WINDOW, feature: str = "norm") -> "DescriptorSpec":
         config.validate()
         if kind not in DESCRIPTOR_KINDS:
             raise ValueError(f"descriptor kind must be one of {DESCRIPTOR_KINDS}, got {kind!r}")
-        return cls(config=dataclasses.asdict(config), S=config.S, window=int(window), kind=kind)
+        return cls(config=dataclasses.asdict(config), S=config.S, window=int(window), kind=kind,
+                   feature=feature).validate()
+
+    @property
+    def series_key(self) -> str:
+        """The trial series this CPM reads: 'lidar_descriptor', 'lidar_end_x', ..."""
+        return series_key(self.kind, self.feature)
 
     def descriptor_config(self) -> DescriptorConfig:
         """The `DescriptorConfig` of this spec."""
@@ -137,11 +148,16 @@ class DescriptorSpec:
         if self.kind not in DESCRIPTOR_KINDS:
             raise ValueError(f"descriptor.kind must be one of {DESCRIPTOR_KINDS}, got "
                              f"{self.kind!r}")
+        if self.feature not in FEATURES:
+            raise ValueError(f"descriptor.feature must be one of {FEATURES}, got "
+                             f"{self.feature!r}")
         return self
 
     def to_dict(self) -> dict:
-        return {"config": dict(self.config), "S": self.S, "window": self.window,
-                "kind": self.kind}
+        """model.json's entry; the feature only when it is not the norm, so a model on the
+        norms is written exactly as before the feature existed."""
+        d = {"config": dict(self.config), "S": self.S, "window": self.window, "kind": self.kind}
+        return d if self.feature == "norm" else {**d, "feature": self.feature}
 
 
 def descriptor_mismatch(model: DescriptorSpec, config=None, kind: str | None = None,

@@ -38,6 +38,7 @@ from drake_push.perception.calibration import (
 from drake_push.perception.checkpoint import load_cpm, save_cpm
 from drake_push.perception.dataset import load_dataset
 from drake_push.perception.models import CpmModel, predict_with_uncertainty, require_uncertainty
+from drake_push.perception.dataset import parse_series_key, series_key
 from drake_push.perception.training import descriptor_key, resolve_dataset, validation_objects
 
 FIGURE = "calibration.png"
@@ -110,6 +111,11 @@ def calibrate_model_dir(model_dir, data, out_dir, descriptor: str = "lidar",
     model = require_uncertainty(load_cpm(model_dir), f"the CPM in {model_dir}")
     path = resolve_dataset(data)
     key = descriptor_key(descriptor)
+    kind, feature = parse_series_key(key)
+    if feature != model.descriptor.feature:
+        raise ValueError(f"the CPM in {model_dir} reads the feature "
+                         f"{model.descriptor.feature!r}, the {key!r} windows hold {feature!r}: "
+                         f"pass --descriptor {series_key(kind, model.descriptor.feature)}")
     arrays, metadata = load_dataset(path)
     names = [f"{key}/{name}_val" for name in ("X", "l", "type", "trial")]
     missing = [name for name in names if name not in arrays]

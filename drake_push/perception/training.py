@@ -35,7 +35,7 @@ import numpy as np
 from drake_push.perception.background_fit import BackgroundFit
 from drake_push.perception.calibration import calibration_report, evaluate_calibration
 from drake_push.perception.checkpoint import save_cpm, sha256_file
-from drake_push.perception.dataset import load_dataset
+from drake_push.perception.dataset import load_dataset, parse_series_key, series_key
 from drake_push.perception.fitting import (  # noqa: F401  (CLE_WINDOWS, fit_network re-exported)
     CLE_WINDOWS,
     NetworkHistory,
@@ -231,8 +231,9 @@ def resolve_dataset(path) -> Path:
 
 
 def descriptor_key(kind: str) -> str:
-    """Dataset key of a descriptor kind: 'lidar' -> 'lidar_descriptor' (a key is kept)."""
-    return kind if kind.endswith("_descriptor") else f"{kind}_descriptor"
+    """Dataset key of a descriptor kind: 'lidar' -> 'lidar_descriptor'; a key ('rgbd_descriptor',
+    'lidar_end_x') is kept; anything else is a ValueError (`parse_series_key`)."""
+    return series_key(*parse_series_key(kind))
 
 
 def validation_objects(arrays: dict, metadata: dict, key: str) -> np.ndarray | None:
@@ -256,7 +257,7 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
     `train_cpm`. With an uncertainty method, `metrics["calibration"]` is split by object."""
     path = resolve_dataset(data)
     key = descriptor_key(descriptor)
-    kind = key[: -len("_descriptor")]
+    kind, feature = parse_series_key(key)
     arrays, metadata = load_dataset(path)
     missing = [f"{key}/{name}_{split}" for split in ("train", "val")
                for name in ("X", "l", "type") if f"{key}/{name}_{split}" not in arrays]
@@ -266,7 +267,7 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
                          f"its descriptor keys: {', '.join(keys) or 'none'})")
     descriptor_config = descriptor_config if descriptor_config is not None else DescriptorConfig()
     window = int(metadata.get("window", arrays[f"{key}/X_train"].shape[1]))
-    spec = DescriptorSpec.from_config(descriptor_config, kind, window)
+    spec = DescriptorSpec.from_config(descriptor_config, kind, window, feature)
     S = arrays[f"{key}/X_train"].shape[2]
     if S != spec.S:
         raise ValueError(f"dataset {path}: {key!r} windows have S = {S} columns, the "
@@ -282,8 +283,9 @@ def train_from_dataset(data, model_dir, descriptor: str = "lidar",
     # puts the LiDAR-trained CPM behind the RGB-D descriptor without retraining).
     by_descriptor = {kind: {k: result.metrics[k] for k in SUMMARY_METRICS}}
     for other in metadata.get("descriptor_keys", []):
-        other_kind = other[: -len("_descriptor")]
-        if other != key and f"{other}/X_val" in arrays and other_kind not in by_descriptor \
+        other_kind, other_feature = parse_series_key(other)
+        if other != key and other_feature == feature and f"{other}/X_val" in arrays \
+                and other_kind not in by_descriptor \
                 and arrays[f"{other}/X_val"].shape[1:] == arrays[f"{key}/X_val"].shape[1:]:
             metrics = evaluate_cpm(result.model, *(arrays[f"{other}/{name}_val"]
                                                    for name in ("X", "l", "type")))
