@@ -76,6 +76,24 @@ def test_plan_guards(tmp_path):
         DaggerPlan(**good, start_model=str(tmp_path)).validate()
 
 
+def test_the_rounds_train_on_the_start_models_feature(tmp_path):
+    good = dict(expert=[tmp_path], val=[tmp_path], campaigns=[RoundCampaign("paper-train", 1)])
+    assert DaggerPlan(**good).validate().descriptor_key == "lidar_descriptor"  # the shipped CPM
+    model = tmp_path / "ends"
+    model.mkdir()
+    (model / "model.json").write_text(json.dumps({"descriptor": {"kind": "lidar",
+                                                                 "feature": "end_x"}}))
+    assert DaggerPlan(**good, start_model=str(model)).validate().descriptor_key == "lidar_end_x"
+    (model / "model.json").write_text(json.dumps({"descriptor": {"kind": "lidar"}}))
+    assert DaggerPlan(**good, start_model=str(model)).descriptor_key == "lidar_descriptor"
+    (model / "model.json").write_text(json.dumps({"descriptor": {"feature": "gaps"}}))
+    with pytest.raises(ValueError, match="descriptor feature must be one of .* got 'gaps'"):
+        DaggerPlan(**good, start_model=str(model)).validate()
+    (model / "model.json").write_text("{")
+    with pytest.raises(ValueError, match="dagger start model .*model.json is unreadable"):
+        DaggerPlan(**good, start_model=str(model)).validate()
+
+
 def test_round_specs_drive_with_the_previous_model_and_vary_the_lidar(tmp_path):
     plan = DaggerPlan([tmp_path], [tmp_path], [RoundCampaign("paper-train", 4)],
                       max_time=60.0)

@@ -114,3 +114,8 @@ def test_calibrate_command_writes_the_model_and_figure(tmp_path, capsys):
     with pytest.raises(ValueError, match="has no 'rgbd_descriptor' validation windows"):
         calibrate_model_dir(tmp_path / "model", tmp_path / "windows.npz", tmp_path / "x",
                             descriptor="rgbd")
+    # the windows of another feature than the model's are refused, naming the right one
+    with pytest.raises(ValueError, match="reads the feature 'norm', the 'lidar_end_x' windows "
+                                         "hold 'end_x': pass --descriptor lidar_descriptor"):
+        calibrate_model_dir(tmp_path / "model", tmp_path / "windows.npz", tmp_path / "x",
+                            descriptor="lidar_end_x")
