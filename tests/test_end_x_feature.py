@@ -3,6 +3,7 @@ series keys, the dataset and training on `lidar_end_x`, the checkpoint, the Syst
 sensors' `lidar_end_x` output in a station, and the frame-by-frame estimator."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,6 +33,7 @@ from drake_push.station.overrides import apply_overrides
 import torch  # noqa: E402  (conftest imports pydrake first)
 
 CFG = DescriptorConfig()
+MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
 def test_series_keys_by_hand():
@@ -85,7 +87,8 @@ def test_a_dataset_of_the_ends_trains_a_cpm_that_reads_them(tmp_path, capsys):
     assert sidecar["descriptor"]["feature"] == "end_x"
     assert sidecar["data"]["key"] == "lidar_end_x"
     model = load_cpm(out)
-    assert model.descriptor.feature == "end_x" and model.descriptor.series_key == "lidar_end_x"
+    assert model.descriptor.feature == "end_x"
+    assert series_key(model.descriptor.kind, model.descriptor.feature) == "lidar_end_x"
     # the input scaler was fitted on the ends (> 0.30 m everywhere), not on the norms (≥ 0)
     assert np.all(model.input_scaler.data_min > 0.30)
     capsys.readouterr()
@@ -98,10 +101,10 @@ def test_a_dataset_of_the_ends_trains_a_cpm_that_reads_them(tmp_path, capsys):
 
 
 def test_a_model_json_without_a_feature_reads_the_norms():
-    shipped = load_cpm("models/cpm")
-    assert "feature" not in json.loads(open("models/cpm/model.json").read())["descriptor"]
+    shipped = load_cpm(MODELS / "cpm")
+    assert "feature" not in json.loads((MODELS / "cpm" / "model.json").read_text())["descriptor"]
     assert shipped.descriptor.feature == "norm"
-    assert shipped.descriptor.series_key == "lidar_descriptor"
+    assert series_key(shipped.descriptor.kind, shipped.descriptor.feature) == "lidar_descriptor"
 
 
 def _model(feature: str = "end_x", T: int = 5) -> CpmModel:
@@ -125,8 +128,8 @@ def test_the_station_feeds_a_model_of_the_ends_the_lidar_end_x_output(tmp_path):
     end_x = system.diagram.GetOutputPort("lidar_end_x").Eval(root)
     assert count >= 3
     norms = system.diagram.GetOutputPort("lidar_descriptor").Eval(root)
-    # the newest row is the LiDAR's end x (the box 1 cm in front of the bumper: ≈ 0.31 m), not
-    # its norms (≈ 0.31 m − P_start's x, a few mm)
+    # the newest row is the LiDAR's end x (≈ 0.31 m where the box stands 1 cm in front of the
+    # bumper, x_max = 0.62 m in the empty columns), not its norms (|end x − P_start's x|)
     np.testing.assert_array_equal(window[-1], end_x)
     assert np.all(end_x > 0.30) and np.max(np.abs(end_x - norms)) > 0.25
 

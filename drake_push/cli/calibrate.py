@@ -11,8 +11,6 @@ prints the 1σ / 2σ coverage before, after and cross-fitted by trial parity.
 import argparse
 from pathlib import Path
 
-from drake_push.perception.dataset import parse_series_key
-
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Adds the `calibrate` command to an argparse subparsers object; returns its parser."""
@@ -44,7 +42,6 @@ def cmd_calibrate(args) -> int:
     # lazy: recalibration imports torch (≈ 1 s), which no other command's parser should pay for
     from drake_push.perception.recalibration import FIGURE, calibrate_model_dir
 
-    parse_series_key(args.descriptor)  # a ValueError listing the accepted names
     report = calibrate_model_dir(args.model, args.data, args.out, args.descriptor)
     fitted = report["fitted_on"]
     print(f"σ_l scale {report['sigma_scale']:.4f}, fitted on {fitted['windows']} validation "

@@ -13,7 +13,6 @@ import argparse
 from pathlib import Path
 
 from drake_push.arguments import non_negative_float, non_negative_int, positive_float, positive_int
-from drake_push.perception.dataset import parse_series_key
 from drake_push.station.config import load_system_config
 
 # TrainingConfig's defaults, repeated so that building the CLI parser does not import torch
@@ -124,7 +123,6 @@ def cmd_train(args) -> int:
     # lazy: training imports torch (≈ 1 s), which no other command's parser should pay for
     from drake_push.perception.training import train_from_dataset
 
-    parse_series_key(args.descriptor)  # a ValueError listing the accepted names
     descriptor_config = None
     if args.system is not None:
         descriptor_config = load_system_config(args.system).sensors.descriptor

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_push.perception.dataset import FEATURES, SENSOR_KINDS, series_key
+from drake_push.perception.dataset import FEATURES, SENSOR_KINDS
 from drake_push.perception.scaler import MinMaxScaler  # also re-exported from here
 from drake_push.sensing.descriptor import DescriptorConfig
 from drake_push.sensing.tactile import ContactType  # imports pydrake, which must precede torch
@@ -122,11 +122,6 @@ class DescriptorSpec:
             raise ValueError(f"descriptor kind must be one of {DESCRIPTOR_KINDS}, got {kind!r}")
         return cls(config=dataclasses.asdict(config), S=config.S, window=int(window), kind=kind,
                    feature=feature).validate()
-
-    @property
-    def series_key(self) -> str:
-        """The trial series this CPM reads: 'lidar_descriptor', 'lidar_end_x', ..."""
-        return series_key(self.kind, self.feature)
 
     def descriptor_config(self) -> DescriptorConfig:
         """The `DescriptorConfig` of this spec."""
