@@ -358,6 +358,43 @@ def test_a_trial_that_kills_its_worker_is_recorded_and_the_others_finish(tmp_pat
     assert_each_trial_once(tmp_path, {s.key for s in specs})
 
 
+_POOL_SCRIPT = """
+import sys
+from drake_push.experiments.executors import ProcessExecutor, WorkerStartError
+
+def run():
+    results = []
+    try:
+        ProcessExecutor(workers=2, function=str.upper).run(
+            ["a", "b", "c"], lambda spec, result: results.append(result))
+    except WorkerStartError as error:
+        print("WorkerStartError:", error)
+        sys.exit(3)
+    print(sorted(results))
+"""
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_a_script_that_runs_its_pool_at_import_gets_the_reason_not_dead_trials(tmp_path,
+                                                                                guarded):
+    """Spawned workers import the script that started them. Unguarded, each worker starts the
+    pool again and dies before it is ready: the pool raises at once and says what to do, rather
+    than recording every trial as 'WorkerDied'."""
+    script = tmp_path / "campaign_script.py"
+    body = 'if __name__ == "__main__":\n    run()\n' if guarded else "run()\n"
+    script.write_text(_POOL_SCRIPT + body)
+    process = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                             timeout=120, cwd=tmp_path)
+    if guarded:
+        assert process.returncode == 0, process.stderr
+        assert process.stdout.strip() == "['A', 'B', 'C']"
+    else:
+        assert process.returncode == 3, process.stderr
+        assert "die as they start (exit code 1)" in process.stdout
+        assert 'if __name__ == "__main__":' in process.stdout
+        assert "bootstrapping phase" in process.stderr  # the workers' own error
+
+
 def test_store_tolerates_a_truncated_manifest_and_stale_temporaries(tmp_path):
     specs = [fast_spec(), fast_spec(target=(0.0, 2.0))]
     run_campaign(specs, tmp_path, SerialExecutor(), progress=False)

@@ -122,6 +122,10 @@ def _worker_main(conn, parent_pid: int, function) -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    try:
+        conn.send(_READY)  # the spawn bootstrap (which imports the parent's script) is over
+    except (BrokenPipeError, OSError):
+        return
     while True:
         try:
             spec = conn.recv()
@@ -137,6 +141,21 @@ def _worker_main(conn, parent_pid: int, function) -> None:
         except Exception:  # an unpicklable result: report it as the trial's error
             conn.send(error_result(spec, "cannot send the result to the campaign: "
                                          + traceback.format_exc(limit=1).strip()))
+
+
+_READY = "drake-push-worker-ready"
+"""What a worker sends once it has started, before any trial's result."""
+
+WORKERS_DO_NOT_START = (
+    "the campaign's worker processes die as they start (exit code {code}), before running any "
+    "trial. A spawned worker first imports the script that started the campaign; a script that "
+    "runs its campaign at import starts the campaign again inside every worker, which fails. "
+    "Put the script's campaign code under `if __name__ == \"__main__\":`, or use the serial "
+    "executor. The workers' own error is on standard error above.")
+
+
+class WorkerStartError(RuntimeError):
+    """The pool's workers die before they are ready to run a trial (not a trial's fault)."""
 
 
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -186,12 +205,15 @@ class _Worker:
     process: object
     conn: object
     spec: TrialSpec | None = None
+    ready: bool = False
 
 
 class ProcessExecutor:
     """A local pool of `workers` processes (default: one per core), started with "spawn"; each
     builds its own Diagram. A worker that dies (killed, crashed) is replaced and its trial
-    retried; a trial in flight in `max_crashes` worker deaths is recorded as an error."""
+    retried; a trial in flight in `max_crashes` worker deaths is recorded as an error. Workers
+    that die before they are ready, `max_crashes` per worker while none has ever been ready
+    (the script that started the pool runs it again at import), raise `WorkerStartError`."""
 
     name = "process"
 
@@ -228,6 +250,7 @@ class ProcessExecutor:
             return
         context = multiprocessing.get_context("spawn")
         crashes = Counter()
+        self._ever_ready, self._start_deaths = False, 0
         self._pool = [self._start_worker(context)
                       for _ in range(min(self.workers, len(pending)))]
         try:
@@ -251,7 +274,9 @@ class ProcessExecutor:
                             result = worker.conn.recv()
                     except (EOFError, OSError):
                         pass
-                    if result is not None:
+                    if isinstance(result, str) and result == _READY:
+                        worker.ready = self._ever_ready = True
+                    elif result is not None:
                         spec, worker.spec = worker.spec, None
                         on_result(spec, result)
                     elif not worker.process.is_alive():
@@ -261,14 +286,20 @@ class ProcessExecutor:
 
     def _replace_dead(self, worker, context, crashes, pending, on_result) -> None:
         spec, worker.spec = worker.spec, None
-        crashes[spec] += 1
         code = worker.process.exitcode
-        if crashes[spec] >= self.max_crashes:
-            on_result(spec, error_result(
-                spec, f"WorkerDied: the worker process died (exit code {code}) while running "
-                      f"this trial, {crashes[spec]} times"))
-        else:
+        if not worker.ready and not self._ever_ready:  # died starting: not the trial's fault
+            self._start_deaths += 1
+            if self._start_deaths >= self.max_crashes * self.workers:
+                raise WorkerStartError(WORKERS_DO_NOT_START.format(code=code))
             pending.appendleft(spec)
+        else:
+            crashes[spec] += 1
+            if crashes[spec] >= self.max_crashes:
+                on_result(spec, error_result(
+                    spec, f"WorkerDied: the worker process died (exit code {code}) while "
+                          f"running this trial, {crashes[spec]} times"))
+            else:
+                pending.appendleft(spec)
         worker.conn.close()
         index = self._pool.index(worker)
         self._pool[index] = self._start_worker(context)
