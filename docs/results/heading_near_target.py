@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     from drake_push.arguments import finite_float
     from drake_push.control.rps import RpsParams, contact_points_world, heading_error
     from drake_push.experiments.store import TrialStore, load_trial
-    from drake_push.io import atomic_path
+    from drake_push.io import save_figure
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("campaigns", nargs="+", type=Path, metavar="DIR")
@@ -90,8 +90,7 @@ def main(argv=None) -> int:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    with atomic_path(args.out) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    save_figure(fig, args.out, dpi=100)
     plt.close(fig)
     print(f"wrote {args.out}")
     return 0

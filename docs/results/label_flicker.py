@@ -22,7 +22,7 @@ def main(argv=None) -> int:
 
     from drake_push.arguments import finite_float
     from drake_push.experiments.store import TrialStore, load_trial
-    from drake_push.io import atomic_path
+    from drake_push.io import save_figure
     from drake_push.perception.checkpoint import load_cpm
     from drake_push.perception.dataset import build_windows
     from drake_push.perception.models import predict_windows
@@ -90,8 +90,7 @@ def main(argv=None) -> int:
     twin.set_ylabel("RPS v_y (m/s)", color="g")
     bottom.set(xlabel="time (s)", title="zoomed: the label swaps ends as the RPS slides sideways")
     fig.tight_layout()
-    with atomic_path(args.out) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    save_figure(fig, args.out, dpi=100)
     plt.close(fig)
     print(f"wrote {args.out}")
     return 0

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_push.control.rps import RpsMode, contact_points_world
-from drake_push.io import atomic_path
+from drake_push.io import save_figure
 
 
 def plot_trials(results: dict, path, contact_x: float = 0.30) -> Path:
@@ -53,7 +53,6 @@ def plot_trials(results: dict, path, contact_x: float = 0.30) -> Path:
     ax_l.grid(alpha=0.3)
     ax_l.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return Path(path)

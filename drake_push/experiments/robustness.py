@@ -31,7 +31,7 @@ from drake_push.experiments.paper import NT_TARGETS, PAPER_FRICTIONS, PAPER_OBJE
 from drake_push.experiments.spec import grid_specs
 from drake_push.experiments.store import TrialStore
 from drake_push.experiments.summary import paper_success, true_success
-from drake_push.io import atomic_path, write_text_atomic
+from drake_push.io import save_figure, write_text_atomic
 
 NOISE_CM = (0.0, 1.0, 2.0, 3.0)
 DROPOUT_PERCENT = (0.0, 10.0, 30.0)
@@ -224,9 +224,7 @@ def plot_sweep(rows, path) -> Path:
         ax.set(xlabel="depth blocks lost to holes (%)", ylabel="success (%)", ylim=(0, 105),
                title="RGB-D CPM success")
         ax.legend(loc="lower left")
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=110, format="png")
-    return Path(path)
+    return save_figure(figure, path)
 
 
 def write_sweep(out, rows) -> Path:

@@ -33,3 +33,10 @@ def write_text_atomic(path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return Path(path)
+
+
+def save_figure(figure, path, dpi: int = 110) -> Path:
+    """Saves a matplotlib figure to `path` atomically, in the format of its suffix (.png)."""
+    with atomic_path(path) as tmp:
+        figure.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or None)
+    return Path(path)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_push.io import atomic_path, strict_json, write_text_atomic
+from drake_push.io import save_figure, strict_json, write_text_atomic
 from drake_push.io.bag import CLOUD_TOPIC, IMAGE_TOPIC, INFO_TOPIC, iter_bag_clouds, \
     iter_bag_depth
 from drake_push.io.frames import iter_cloud_folder, iter_depth_folder
@@ -134,8 +134,7 @@ def plot_contact(ticks: list[Tick], path) -> Path:
     bottom.set_xlabel("t (s)")
     top.set_title("CPM contact estimate")
     figure.tight_layout()
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=100)
+    save_figure(figure, path, dpi=100)
     plt.close(figure)
     return Path(path)
 

@@ -18,7 +18,7 @@ from statistics import NormalDist
 
 import numpy as np
 
-from drake_push.io import atomic_path
+from drake_push.io import save_figure
 from drake_push.perception.models import CLASS_NAMES, CpmModel, predict_with_uncertainty
 
 LEVELS = tuple(round(p, 2) for p in np.arange(0.05, 0.951, 0.05)) + (0.99,)
@@ -213,6 +213,4 @@ def plot_reliability(panels: dict, path, title: str = "σ_l calibration"):
         ax.set_title(name)
         ax.legend(loc="upper left", fontsize=8)
     figure.suptitle(title)
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=110)
-    return path
+    return save_figure(figure, path)

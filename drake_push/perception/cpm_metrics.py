@@ -9,7 +9,7 @@ the label's flicker (docs/index.md, "The Contact Perception Module").
 
 import numpy as np
 
-from drake_push.io import atomic_path
+from drake_push.io import save_figure
 from drake_push.perception.models import CLASS_NAMES, CpmModel, predict_windows
 
 
@@ -157,6 +157,4 @@ def plot_training_curves(cle_history, cte_history, path):
         ax.set_ylabel(label)
         ax.set_title(title)
         ax.legend()
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=110)
-    return path
+    return save_figure(figure, path)

@@ -9,7 +9,7 @@ import numpy as np
 
 from drake_push.control.rps import contact_points_world
 from drake_push.experiments.paper import OBJECT_TITLES, PAPER_FRICTIONS, PAPER_OBJECTS
-from drake_push.io import atomic_path
+from drake_push.io import save_figure
 from drake_push.report.cells import friction_label
 from drake_push.report.failures import plural
 from drake_push.report.loading import Evaluation
@@ -28,9 +28,7 @@ def _figure(figsize):
 
 
 def _save(fig, path) -> Path:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=DPI)
-    return Path(path)
+    return save_figure(fig, path, dpi=DPI)
 
 
 def _paper_first(present, paper) -> list[str]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_push.io import atomic_path
+from drake_push.io import save_figure
 from drake_push.sim.family import BUMPER_BOTTOM, BUMPER_TOP, ROI_TOP, ObjectSpec
 from drake_push.sim.family_io import COLORS
 from drake_push.sim.world import BUMPER_HALF_WIDTH
@@ -121,8 +121,7 @@ def contact_sheet(specs, out_path, gap: float = 0.01) -> list[Path]:
         figure.tight_layout(rect=(0, 0, 1, 0.97))
         path = out_path if page == 0 else out_path.with_name(
             f"{out_path.stem}_{page + 1:02d}{out_path.suffix}")
-        with atomic_path(path) as tmp:
-            figure.savefig(tmp, dpi=110)
+        save_figure(figure, path)
         plt.close(figure)
         pages.append(path)
     return pages
