@@ -374,25 +374,30 @@ def run():
 """
 
 
-@pytest.mark.parametrize("guarded", [True, False])
-def test_a_script_that_runs_its_pool_at_import_gets_the_reason_not_dead_trials(tmp_path,
-                                                                                guarded):
+@pytest.mark.parametrize("script_kind", ["guarded", "unguarded", "stdin"])
+def test_a_script_that_cannot_start_its_pool_gets_the_reason_not_dead_trials(tmp_path,
+                                                                             script_kind):
     """Spawned workers import the script that started them. Unguarded, each worker starts the
-    pool again and dies before it is ready: the pool raises at once and says what to do, rather
-    than recording every trial as 'WorkerDied'."""
+    pool again; from standard input, there is no script to import. Either way every worker dies
+    before it is ready: the pool raises at once and says what to do, rather than recording every
+    trial as 'WorkerDied'."""
+    guarded = 'if __name__ == "__main__":\n    run()\n'
+    source = _POOL_SCRIPT + (guarded if script_kind != "unguarded" else "run()\n")
     script = tmp_path / "campaign_script.py"
-    body = 'if __name__ == "__main__":\n    run()\n' if guarded else "run()\n"
-    script.write_text(_POOL_SCRIPT + body)
-    process = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                             timeout=120, cwd=tmp_path)
-    if guarded:
+    script.write_text(source)
+    command = [sys.executable, "-" if script_kind == "stdin" else str(script)]
+    process = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                             input=source if script_kind == "stdin" else None)
+    if script_kind == "guarded":
         assert process.returncode == 0, process.stderr
         assert process.stdout.strip() == "['A', 'B', 'C']"
-    else:
-        assert process.returncode == 3, process.stderr
-        assert "die as they start (exit code 1)" in process.stdout
-        assert 'if __name__ == "__main__":' in process.stdout
-        assert "bootstrapping phase" in process.stderr  # the workers' own error
+        return
+    assert process.returncode == 3, process.stderr
+    assert "die as they start (exit code 1)" in process.stdout
+    assert 'if __name__ == "__main__":' in process.stdout
+    assert "standard input cannot be imported" in process.stdout
+    workers_error = {"unguarded": "bootstrapping phase", "stdin": "<stdin>"}[script_kind]
+    assert workers_error in process.stderr  # the workers' own error
 
 
 def test_store_tolerates_a_truncated_manifest_and_stale_temporaries(tmp_path):

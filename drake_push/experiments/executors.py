@@ -148,10 +148,11 @@ _READY = "drake-push-worker-ready"
 
 WORKERS_DO_NOT_START = (
     "the campaign's worker processes die as they start (exit code {code}), before running any "
-    "trial. A spawned worker first imports the script that started the campaign; a script that "
-    "runs its campaign at import starts the campaign again inside every worker, which fails. "
-    "Put the script's campaign code under `if __name__ == \"__main__\":`, or use the serial "
-    "executor. The workers' own error is on standard error above.")
+    "trial. A spawned worker first imports the script that started the campaign: a script that "
+    "runs its campaign at import starts it again inside every worker (put that code under "
+    "`if __name__ == \"__main__\":`), and a script read from standard input cannot be imported "
+    "at all (save it to a file). Or use the serial executor. The workers' own error is on "
+    "standard error above.")
 
 
 class WorkerStartError(RuntimeError):
