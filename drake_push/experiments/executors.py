@@ -206,7 +206,6 @@ class _Worker:
     process: object
     conn: object
     spec: TrialSpec | None = None
-    ready: bool = False
 
 
 class ProcessExecutor:
@@ -276,7 +275,7 @@ class ProcessExecutor:
                     except (EOFError, OSError):
                         pass
                     if isinstance(result, str) and result == _READY:
-                        worker.ready = self._ever_ready = True
+                        self._ever_ready = True
                     elif result is not None:
                         spec, worker.spec = worker.spec, None
                         on_result(spec, result)
@@ -288,7 +287,7 @@ class ProcessExecutor:
     def _replace_dead(self, worker, context, crashes, pending, on_result) -> None:
         spec, worker.spec = worker.spec, None
         code = worker.process.exitcode
-        if not worker.ready and not self._ever_ready:  # died starting: not the trial's fault
+        if not self._ever_ready:  # no worker has started yet: not the trial's fault
             self._start_deaths += 1
             if self._start_deaths >= self.max_crashes * self.workers:
                 raise WorkerStartError(WORKERS_DO_NOT_START.format(code=code))

@@ -27,10 +27,6 @@ def _figure(figsize):
     return Figure(figsize=figsize)
 
 
-def _save(fig, path) -> Path:
-    return save_figure(fig, path, dpi=DPI)
-
-
 def _paper_first(present, paper) -> list[str]:
     present = list(dict.fromkeys(present))
     return [p for p in paper if p in present] + [p for p in present if p not in paper]
@@ -123,7 +119,7 @@ def plot_min_distance(evaluation: Evaluation, path, vmax_cm: float = 25.0) -> Pa
     bar.ax.axhline(threshold, color="k", lw=2)
     bar.ax.text(2.6, threshold, f"success\n< {threshold:g} cm",
                 transform=bar.ax.get_yaxis_transform(), va="center", fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=DPI)
 
 
 def plot_paths(evaluation: Evaluation, path, contact_x: float = 0.30) -> Path:
@@ -180,7 +176,7 @@ def plot_paths(evaluation: Evaluation, path, contact_x: float = 0.30) -> Path:
                frameon=False)
     fig.suptitle(f"{evaluation.condition}: paths of the mobile base", fontsize=11)
     fig.subplots_adjust(left=0.05, right=0.98, bottom=0.16, top=0.88, wspace=0.18)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=DPI)
 
 
 def plot_metrics(evaluations, tests, path) -> Path:
@@ -265,4 +261,4 @@ def plot_metrics(evaluations, tests, path) -> Path:
     fig.suptitle("means ± standard errors over trials; Wilcoxon signed-rank tests: "
                  "* p < 0.05, ** p < 0.01, *** p < 0.001", fontsize=10)
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.12, top=0.86, wspace=0.22)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=DPI)
