@@ -157,6 +157,25 @@ def test_heading_lookahead_leaves_far_targets_and_targets_behind():
     assert left[2] == pytest.approx(v_star / math.tan(0.05) / 0.2)
 
 
+def test_realign_hold_opposed_by_hand():
+    hold = dataclasses.replace(P, realign_hold_opposed=True)
+    l = 0.2  # left of centre, realigning: a_r = a_r_max = 10, σ = 1 − 0.2/0.24
+    for deg in (-40.0, 40.0):
+        gamma = math.radians(deg)
+        target = [0.30 + 2 * math.cos(gamma), l + 2 * math.sin(gamma)]
+        v_star, norm = 0.1 * 2.0, math.sqrt(101.0)
+        paper_omega = (1 - 0.2 / 0.24) * v_star / 0.2 * math.tan(gamma)
+        expected = [v_star / norm, 10 * v_star / norm, paper_omega if deg > 0 else 0.0]
+        np.testing.assert_allclose(rps_twist([0, 0, 0], l, target, RpsMode.REALIGN, hold),
+                                   expected, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(rps_twist([0, 0, 0], l, target, RpsMode.REALIGN, P),
+                                   [v_star / norm, 10 * v_star / norm, paper_omega], rtol=1e-9)
+    # The Normal state is the paper's.
+    target = [2.0, -1.0]
+    np.testing.assert_array_equal(rps_twist([0, 0, 0], 0.1, target, RpsMode.NORMAL, hold),
+                                  rps_twist([0, 0, 0], 0.1, target, RpsMode.NORMAL, P))
+
+
 def test_fixed_speed_modes():
     pose, target = [0.5, -1.0, 2.0], [3.0, 3.0]
     np.testing.assert_array_equal(rps_twist(pose, 0.1, target, RpsMode.APPROACH, P), [0.01, 0, 0])
@@ -225,6 +244,7 @@ def test_nps_never_slides_nor_realigns():
     ("beta", float("nan"), "finite"),
     ("gamma_max", math.pi / 2, "pi/2"),
     ("adaptive", 1.0, "bool"),
+    ("realign_hold_opposed", 1, "bool"),
     ("k", "60", "real"),
 ])
 def test_validate_names_the_field(field, value, expected):

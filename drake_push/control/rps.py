@@ -68,6 +68,11 @@ class RpsParams:
         3 cm at 5 cm out sets γ to 0.5 rad while v_x = K_v‖d‖ has all but stopped the robot,
         which turns it and pivots the box off the bumper (docs/index.md, "Delivering the
         object"); with r, γ is atan(e/(‖d‖ + r)). 0 (off) by default.
+    realign_hold_opposed: in the Realignment state, ω = 0 while the target lies on the other
+        side of the base's heading from the contact (l·γ < 0), instead of the paper's σ-scaled
+        turn toward it. Turning toward a target on the far side sweeps the bumper's end, and the
+        object on it, round with the robot (docs/index.md, "Orbits on the family"). False (the
+        paper's law) by default.
     realignment: enable the Realignment state. adaptive: enable the adaptive rate. The NPS
         baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
     control_period: period (s) of the controller update.
@@ -94,6 +99,7 @@ class RpsParams:
     contact_x: float = BUMPER_FACE_X
     gamma_max: float = math.pi / 2 - 0.05
     heading_lookahead: float = 0.0
+    realign_hold_opposed: bool = False
     realignment: bool = True
     adaptive: bool = True
     control_period: float = 0.1
@@ -191,11 +197,6 @@ def heading_error(d: np.ndarray, theta: float, p: RpsParams) -> float:
     return p.k_h * math.atan2(lateral, forward + p.heading_lookahead)
 
 
-def _heading_tan(d: np.ndarray, theta: float, p: RpsParams) -> float:
-    gamma = heading_error(d, theta, p)
-    return math.tan(min(max(gamma, -p.gamma_max), p.gamma_max))
-
-
 def rps_twist(base_pose, contact_l: float, target, mode: RpsMode, p: RpsParams) -> np.ndarray:
     """Base-frame twist [v_x, v_y, ω] (m/s, m/s, rad/s) of the RPS law in `mode`.
 
@@ -220,7 +221,8 @@ def _law(d, dist: float, theta: float, contact_l: float, mode: RpsMode,
     if mode == RpsMode.CONTACT_LOST:
         return np.array([p.creep_speed, 0.0, 0.0])
     v_star = p.k_v * dist
-    tan_gamma = _heading_tan(d, theta, p)
+    gamma = heading_error(d, theta, p)
+    tan_gamma = math.tan(min(max(gamma, -p.gamma_max), p.gamma_max))
     if mode == RpsMode.REALIGN:
         a_r = p.a_r_max * float(np.sign(contact_l))
     else:
@@ -230,6 +232,8 @@ def _law(d, dist: float, theta: float, contact_l: float, mode: RpsMode,
     v_y = a_r * v_star / norm
     if mode == RpsMode.REALIGN:
         sigma = max(0.0, 1.0 - abs(contact_l) / p.l_cr)
+        if p.realign_hold_opposed and contact_l * gamma < 0.0:
+            sigma = 0.0
         omega = sigma * v_star / p.curvature_length * tan_gamma
     else:
         omega = v_x / p.curvature_length * tan_gamma

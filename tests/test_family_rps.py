@@ -1,0 +1,39 @@
+"""The orbit of the paper's RPS on a family object, and the family settings that end it
+(docs/index.md, "Orbits on the family"). Slow (≈ 40 s): run with `make test-full` or
+`pytest -m slow`."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_push.experiments.paper import FAMILY_SEED, FAMILY_SIZES
+from drake_push.experiments.trial import configure, run_trial
+from drake_push.sim.family_io import family_specs
+from drake_push.station.config import load_system_config
+
+
+@pytest.mark.slow
+def test_family_settings_deliver_a_box_the_paper_law_orbits(tmp_path):
+    # family-val's object 36: a 28.3 kg box, friction ground 0.27 / bumper 0.31, its target
+    # 2.2 m away at −71°. Under the paper's law the skin circles the target for the whole
+    # trial, never nearer than 11 cm (measured 0.113 m in 300 s).
+    trial = family_specs("val", FAMILY_SIZES["val"], FAMILY_SEED, tmp_path)[36]
+    assert trial.object_path.endswith("obj_0036_box.sdf")
+    results = {}
+    for system in ("tactile", "tactile_family"):
+        config = configure(load_system_config(system), trial.object_path, trial.friction)
+        config = dataclasses.replace(config, trial=dataclasses.replace(config.trial,
+                                                                       max_time=150.0))
+        results[system] = run_trial(config, trial.target)
+    paper, family = results["tactile"], results["tactile_family"]
+    assert not paper.summary.success and paper.summary.min_distance > 0.1
+    # It circles: in the last 100 s the base turns through more than half a turn (3.9 rad
+    # measured) while the contact point stays 0.1-1.5 m from the target.
+    t, yaw = paper.series["time"], np.unwrap(paper.series["base_pose"][:, 2])
+    late = t >= t[-1] - 100.0
+    assert abs(yaw[late][-1] - yaw[late][0]) > np.pi
+    distance = paper.series["contact_distance"][late]
+    assert 0.1 < np.nanmin(distance) and np.nanmax(distance) < 1.5
+    assert family.summary.success and family.summary.end_reason == "success"
+    assert family.summary.sim_time < 150.0
