@@ -1,6 +1,6 @@
 """The orbit of the paper's RPS on a family object, and the family settings that end it
-(docs/index.md, "Orbits on the family"). Slow (≈ 40 s): run with `make test-full` or
-`pytest -m slow`."""
+(docs/index.md, "Orbits on the family"). Slow (≈ 1 min on two busy cores): run with
+`make test-full` or `pytest -m slow`."""
 
 import dataclasses
 
