@@ -4,7 +4,8 @@
 # of the heading from the contact (rps.realign_hold_opposed). The slides and that turn drag
 # objects whose bumper friction holds them, round the target in a steady orbit. Chosen on
 # family-val: 39/48 delivered against the paper law's 33/48; held out, family-test 34/48
-# against 32/48 and family-novel 40/48 against 40/48.
+# against 32/48, family-novel 40/48 against 40/48, and the paper's TT grid 140/144 against
+# 139/144.
 description: "Tactile skin -> RPS without lateral slides inside 1 m and without the realigning turn toward a target on the far side"
 rps:
   d_th: 1.0
