@@ -275,3 +275,38 @@ def test_same_model_told_apart_by_overrides(campaigns, tmp_path):
         [campaigns[("paper-tt", "lidar_paper")], twin])]
     assert sorted(names) == ["LiDAR TT (lidar_paper [rps.heading_lookahead=0.2])",
                              "LiDAR TT (lidar_paper)"]   # the trials' "[path=value]" form
+
+
+def _skin_folder(folder, objects, system, overrides=()):
+    """A family-novel folder of one delivered skin push by `system` (no CPM model)."""
+    store = TrialStore(folder)
+    spec = TrialSpec(system, str(objects / "obj_0000_t_shape.sdf"), "0.3,0.4", (1.5, 0.5), 0,
+                     tuple(overrides))
+    summary = TrialSummary(system, spec.object, [0.3, 0.4], [1.5, 0.5], True, "success",
+                           0.02, 3.0, 0.1, 0.02, 4.0, 1.0, 4.0, success_estimated=True)
+    series = make_series(0.1, 0.1, 0.1)
+    del series["estimated_contact"]
+    store.add(spec, TrialResult(summary, series))
+    (folder / "evaluation.json").write_text(json.dumps({
+        "condition": "contact sensor family novel", "system": system,
+        "campaign": "family-novel"}))
+    return folder
+
+
+def test_two_skin_systems_on_one_campaign_are_named_by_system(tmp_path):
+    # no model tells the skin's folders apart: the systems do, then system and overrides
+    objects = tmp_path / "objects" / "novel"
+    write_manifest(objects, [("obj_0000_t_shape", (0.3, 0.4))])
+    paper = _skin_folder(tmp_path / "paper_law", objects, "tactile")
+    family = _skin_folder(tmp_path / "family_law", objects, "tactile_family")
+    names = [e.condition for e in load_evaluations([family, paper])]
+    assert names == ["contact sensor family novel (tactile)",
+                     "contact sensor family novel (tactile_family)"]
+    slower = _skin_folder(tmp_path / "slower", objects, "tactile", [("rps.k_v", 0.2)])
+    names = sorted(e.condition for e in load_evaluations([family, paper, slower]))
+    assert names == ["contact sensor family novel (tactile [rps.k_v=0.2])",
+                     "contact sensor family novel (tactile)",
+                     "contact sensor family novel (tactile_family)"]
+    twin = _skin_folder(tmp_path / "twin", objects, "tactile")
+    with pytest.raises(ValueError, match=r"paper_law.*twin.*same system, model and overrides"):
+        load_evaluations([paper, family, twin])

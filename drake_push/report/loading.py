@@ -4,7 +4,8 @@ or from its trials' systems and targets (`drake_push.experiments.paper.condition
 Two folders of one condition run with different CPM models (evaluation.json "model") are told
 apart by the model's folder name, e.g. "LiDAR TT (lidar_family)"; the paper's figures are still
 those of "LiDAR TT" (`Evaluation.paper_condition`). Folders of one model are told apart by
-their `--override`s, e.g. "LiDAR NT (cpm_dagger [rps.heading_lookahead=0.1])". No-contact
+their systems, e.g. "contact sensor family test (tactile_family)", else by their `--override`s,
+e.g. "LiDAR NT (cpm_dagger [rps.heading_lookahead=0.1])" (`_tell_apart`). No-contact
 recordings (overrides `world.placement.*`) are skipped. Every trial file is read once, and only
 the series the report uses (SERIES_KEYS).
 
@@ -140,6 +141,15 @@ class Evaluation:
         return folder.name
 
     @property
+    def system(self) -> str:
+        """The system the trials ran (evaluation.json "system", else the trials' own, joined
+        by "+" if they differ), e.g. "tactile_family"."""
+        system = self.info.get("system")
+        if system:
+            return str(system)
+        return "+".join(sorted({str(t.spec.system) for t in self.trials}))
+
+    @property
     def overrides(self) -> tuple:
         """The (path, value) overrides every trial was run with (`drake-push evaluate
         --override`); () for none. The model folder (`--model`) is `model`'s, not here."""
@@ -235,35 +245,55 @@ def load_evaluation(folder) -> Evaluation:
 
 
 def _tell_apart(evaluations) -> None:
-    """Renames evaluations of one condition after their models ("LiDAR TT (lidar_family)"),
-    with the models' digests where their folder names agree, and after their overrides where
-    the model is the same ("LiDAR NT (cpm_dagger [rps.heading_lookahead=0.2])"). ValueError
-    naming the folders if none of these tells them apart."""
+    """Renames evaluations of one condition after the first of these that differs between
+    them all: their models ("LiDAR TT (lidar_family)"), the models with their digests (folder
+    names that agree), their systems ("contact sensor family test (tactile_family)"), the
+    models with their overrides ("LiDAR NT (cpm_dagger [rps.heading_lookahead=0.2])"), and
+    system, model and overrides together. ValueError naming two folders if none does."""
     def distinct(names):
         return all(names) and len(set(names)) == len(names)
 
-    names = [e.model for e in evaluations]
-    if not distinct(names):
-        names = [f"{e.model} {e.model_digest}".strip() if e.model_digest else ""
-                 for e in evaluations]
-    if not distinct(names):  # one model, run with different --override's
-        names = [(e.model + overrides_text(e.overrides)).strip() or "no overrides"
-                 for e in evaluations]
-    if not distinct(names):
-        first, second = evaluations[:2]
+    def with_digest(e):
+        return f"{e.model} {e.model_digest}".strip() if e.model_digest else ""
+
+    namings = (
+        lambda e: e.model,
+        with_digest,
+        lambda e: e.system,
+        lambda e: (e.model + overrides_text(e.overrides)).strip() or "no overrides",
+        lambda e: " ".join(filter(None, (e.system, with_digest(e) or e.model)))
+        + overrides_text(e.overrides),
+    )
+    for naming in namings:
+        names = [naming(e) for e in evaluations]
+        if distinct(names):
+            break
+    else:
+        first, second = _first_twins(evaluations, names)
         raise ValueError(f"evaluation folders {str(first.folder)!r} and {str(second.folder)!r} "
-                         f"are both the condition {first.condition!r}; give one folder per "
-                         f"condition (or set \"condition\" in their {EVALUATION_FILE})")
+                         f"are both the condition {first.condition!r} with the same system, "
+                         f"model and overrides; give one folder per condition (or set "
+                         f"\"condition\" in their {EVALUATION_FILE})")
     for evaluation, name in zip(evaluations, names):
         evaluation.condition = f"{evaluation.paper_condition} ({name})"
+
+
+def _first_twins(evaluations, names):
+    """The first two evaluations whose `names` agree (the first two if none does)."""
+    seen = {}
+    for evaluation, name in zip(evaluations, names):
+        if name in seen:
+            return seen[name], evaluation
+        seen[name] = evaluation
+    return evaluations[0], evaluations[1]
 
 
 def load_evaluations(folders) -> list[Evaluation]:
     """`load_evaluation` of each folder, in condition order (`condition_sort_key` of the
     paper's condition, then the name). Folders of one condition are told apart by their CPM
-    models (`Evaluation.model`), else by their overrides (`Evaluation.overrides`); ValueError
-    if no folder is given or two folders of one condition have the same model and overrides
-    (naming both)."""
+    models (`Evaluation.model`), systems (`Evaluation.system`) or overrides
+    (`Evaluation.overrides`), as `_tell_apart` says; ValueError if no folder is given or two
+    folders of one condition have the same system, model and overrides (naming both)."""
     folders = list(folders)
     if not folders:
         raise ValueError("the report needs at least one evaluation folder")
