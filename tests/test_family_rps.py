@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from drake_push.control.rps import RpsMode
 from drake_push.experiments.paper import FAMILY_SEED, FAMILY_SIZES
 from drake_push.experiments.trial import configure, run_trial
 from drake_push.sim.family_io import family_specs
@@ -37,3 +38,28 @@ def test_family_settings_deliver_a_box_the_paper_law_orbits(tmp_path):
     assert 0.1 < np.nanmin(distance) and np.nanmax(distance) < 1.5
     assert family.summary.success and family.summary.end_reason == "success"
     assert family.summary.sim_time < 150.0
+
+
+@pytest.mark.slow
+def test_no_realignment_near_the_target_delivers_a_cylinder(tmp_path):
+    # family-val's object 45: a cylinder, its target 2.1 m away. With d_th = 1 m and the hold
+    # but realigning to the end, the skin reaches 9.8 cm at 80 s and then slides the cylinder
+    # off the line to the target and sweeps it back, for the rest of the trial (0.087 m in
+    # 300 s). Without realignment inside 0.15 m it is delivered at 76.7 s.
+    trial = family_specs("val", FAMILY_SIZES["val"], FAMILY_SEED, tmp_path)[45]
+    assert trial.object_path.endswith("obj_0045_cylinder.sdf")
+    family = load_system_config("tactile_family")
+    results = {}
+    for name, distance in (("realigning", 0.0), ("not near", 0.15)):
+        rps = dataclasses.replace(family.rps, realign_min_distance=distance)
+        config = configure(dataclasses.replace(family, rps=rps), trial.object_path,
+                           trial.friction)
+        config = dataclasses.replace(config, trial=dataclasses.replace(config.trial,
+                                                                       max_time=150.0))
+        results[name] = run_trial(config, trial.target)
+    realigning, near = results["realigning"], results["not near"]
+    assert not realigning.summary.success and realigning.summary.min_distance > 0.07
+    # after its closest approach it realigns and ends farther than 0.2 m away
+    modes = realigning.series["rps_mode"]
+    assert np.any(modes == RpsMode.REALIGN) and np.nanmax(realigning.series["contact_distance"][-500:]) > 0.2
+    assert near.summary.success and near.summary.sim_time < 100.0

@@ -213,6 +213,19 @@ def test_realign_hysteresis():
     assert next_mode(RpsMode.NORMAL, 1, 0.20, far, True, P) == RpsMode.NORMAL
 
 
+def test_no_realignment_near_the_target():
+    near = dataclasses.replace(P, realign_min_distance=0.15)
+    # beyond 0.15 m the paper's hysteresis; inside it the Normal state, entered or kept
+    assert next_mode(RpsMode.NORMAL, 1, 0.25, 0.16, True, near) == RpsMode.REALIGN
+    assert next_mode(RpsMode.REALIGN, 1, 0.20, 0.16, True, near) == RpsMode.REALIGN
+    assert next_mode(RpsMode.NORMAL, 1, 0.25, 0.14, True, near) == RpsMode.NORMAL
+    assert next_mode(RpsMode.REALIGN, 1, -0.27, 0.14, True, near) == RpsMode.NORMAL
+    assert next_mode(RpsMode.NORMAL, 1, 0.25, 0.14, True, P) == RpsMode.REALIGN
+    # the stop still comes first, and a lost contact is still lost
+    assert next_mode(RpsMode.REALIGN, 1, 0.27, 0.04, True, near) == RpsMode.STOP
+    assert next_mode(RpsMode.REALIGN, 0, 0.0, 0.10, True, near) == RpsMode.CONTACT_LOST
+
+
 def test_stop_is_absorbing():
     assert next_mode(RpsMode.NORMAL, 1, 0.0, 0.04, True, P) == RpsMode.STOP
     assert next_mode(RpsMode.REALIGN, 2, 0.3, 0.04, True, P) == RpsMode.STOP
@@ -239,6 +252,7 @@ def test_nps_never_slides_nor_realigns():
     ("eta", -1.0, ">= 0"),
     ("creep_speed", -0.01, ">= 0"),
     ("heading_lookahead", -0.1, ">= 0"),
+    ("realign_min_distance", -0.15, ">= 0"),
     ("l_mr", 0.3, "l_cr"),
     ("zeta", 11.0, "eta"),
     ("beta", float("nan"), "finite"),

@@ -22,11 +22,13 @@ def test_shipped_systems_load():
     assert repr(tactile) == repr(SystemConfig(description=tactile.description))
     nps = load_system_config("tactile_nps")
     assert not nps.rps.adaptive and not nps.rps.realignment
-    # The skin with the family's RPS settings: only d_th and the realigning turn differ.
+    # The skin with the family's RPS settings: only d_th, the realigning turn and the
+    # realignment's minimum distance differ.
     family = load_system_config("tactile_family")
     assert family.rps.d_th == 1.0 and family.rps.realign_hold_opposed
-    assert (repr(dataclasses.replace(family.rps, d_th=0.5, realign_hold_opposed=False))
-            == repr(tactile.rps))
+    assert family.rps.realign_min_distance == 0.15
+    assert (repr(dataclasses.replace(family.rps, d_th=0.5, realign_hold_opposed=False,
+                                     realign_min_distance=0.0)) == repr(tactile.rps))
     assert repr(dataclasses.replace(family, rps=tactile.rps, description="")) == repr(
         dataclasses.replace(tactile, description=""))
 

@@ -73,6 +73,11 @@ class RpsParams:
         turn toward it. Turning toward a target on the far side sweeps the bumper's end, and the
         object on it, round with the robot (docs/index.md, "Orbits on the family"). False (the
         paper's law) by default.
+    realign_min_distance: r (m): the Realignment state is neither entered nor kept while
+        ‖d‖ < r; the Normal law turns the robot instead. A realigning slide a few cm from the
+        target drags a round object on the bumper sideways, off the line to the target, and the
+        turn after it sweeps the object back to the bumper's end, so the pushes circle there
+        (docs/index.md, "Realigning near the target"). 0 (the paper's law) by default.
     realignment: enable the Realignment state. adaptive: enable the adaptive rate. The NPS
         baseline is adaptive = realignment = False (a_r ≡ 0, no realignment).
     control_period: period (s) of the controller update.
@@ -100,6 +105,7 @@ class RpsParams:
     gamma_max: float = math.pi / 2 - 0.05
     heading_lookahead: float = 0.0
     realign_hold_opposed: bool = False
+    realign_min_distance: float = 0.0
     realignment: bool = True
     adaptive: bool = True
     control_period: float = 0.1
@@ -124,7 +130,7 @@ class RpsParams:
             if not getattr(self, name) > 0:
                 _fail(name, getattr(self, name), "> 0")
         non_negative = ("eta", "zeta", "beta", "k", "d_th", "a_r_max", "approach_speed",
-                        "creep_speed", "heading_lookahead")
+                        "creep_speed", "heading_lookahead", "realign_min_distance")
         for name in non_negative:
             if not getattr(self, name) >= 0:
                 _fail(name, getattr(self, name), ">= 0")
@@ -248,7 +254,8 @@ def next_mode(mode: RpsMode, contact_type: int, contact_l: float, dist: float,
     STOP is absorbing and entered when in contact with ‖d‖ < d_succ (or, when `stop` is given,
     when it is True: the stop rules of `drake_push.control.uncertainty` decided). Without contact: APPROACH
     before the first contact, CONTACT_LOST after it. In contact: REALIGN when |l| > l_cr, or
-    when already realigning and |l| >= l_mr (hysteresis); NORMAL otherwise.
+    when already realigning and |l| >= l_mr (hysteresis), unless ‖d‖ < realign_min_distance;
+    NORMAL otherwise.
     """
     mode = RpsMode(int(mode))
     if mode == RpsMode.STOP:
@@ -257,7 +264,7 @@ def next_mode(mode: RpsMode, contact_type: int, contact_l: float, dist: float,
         return RpsMode.CONTACT_LOST if had_contact else RpsMode.APPROACH
     if (dist < p.d_succ) if stop is None else stop:
         return RpsMode.STOP
-    if p.realignment:
+    if p.realignment and not dist < p.realign_min_distance:
         if abs(contact_l) > p.l_cr:
             return RpsMode.REALIGN
         if mode == RpsMode.REALIGN and abs(contact_l) >= p.l_mr:
