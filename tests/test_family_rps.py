@@ -42,7 +42,7 @@ def test_family_settings_deliver_a_box_the_paper_law_orbits(tmp_path):
 
 @pytest.mark.slow
 def test_no_realignment_near_the_target_delivers_a_cylinder(tmp_path):
-    # family-val's object 45: a cylinder, its target 2.1 m away. With d_th = 1 m and the hold
+    # family-val's object 45: a cylinder, its target about 2 m away. With d_th = 1 m and the hold
     # but realigning to the end, the skin reaches 9.8 cm at 80 s and then slides the cylinder
     # off the line to the target and sweeps it back, for the rest of the trial (0.087 m in
     # 300 s). Without realignment inside 0.15 m it is delivered at 76.7 s.
@@ -61,5 +61,6 @@ def test_no_realignment_near_the_target_delivers_a_cylinder(tmp_path):
     assert not realigning.summary.success and realigning.summary.min_distance > 0.07
     # after its closest approach it realigns and ends farther than 0.2 m away
     modes = realigning.series["rps_mode"]
-    assert np.any(modes == RpsMode.REALIGN) and np.nanmax(realigning.series["contact_distance"][-500:]) > 0.2
+    assert np.any(modes == RpsMode.REALIGN)
+    assert np.nanmax(realigning.series["contact_distance"][-500:]) > 0.2
     assert near.summary.success and near.summary.sim_time < 100.0
