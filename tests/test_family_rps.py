@@ -1,6 +1,7 @@
-"""The orbit of the paper's RPS on a family object, and the family settings that end it
-(docs/index.md, "Orbits on the family"). Slow (≈ 1 min on two busy cores): run with
-`make test-full` or `pytest -m slow`."""
+"""The orbit of the paper's RPS on a family object and the family settings that end it, and
+the realignment near the target that keeps a cylinder from its target (docs/index.md, "Orbits
+on the family" and "Realigning near the target"). Slow (≈ 1–1.5 min on two busy cores): run
+with `make test-full` or `pytest -m slow`."""
 
 import dataclasses
 
@@ -14,6 +15,15 @@ from drake_push.sim.family_io import family_specs
 from drake_push.station.config import load_system_config
 
 
+def push_for_150_s(config, trial):
+    """The trial of `config` on the family spec `trial` (its object, friction and target),
+    ended after 150 s instead of the preset's 300 s."""
+    config = configure(config, trial.object_path, trial.friction)
+    config = dataclasses.replace(config, trial=dataclasses.replace(config.trial,
+                                                                   max_time=150.0))
+    return run_trial(config, trial.target)
+
+
 @pytest.mark.slow
 def test_family_settings_deliver_a_box_the_paper_law_orbits(tmp_path):
     # family-val's object 36: a 28.3 kg box, friction ground 0.27 / bumper 0.31, its target
@@ -21,13 +31,8 @@ def test_family_settings_deliver_a_box_the_paper_law_orbits(tmp_path):
     # trial, never nearer than 11 cm (measured 0.113 m in 300 s).
     trial = family_specs("val", FAMILY_SIZES["val"], FAMILY_SEED, tmp_path)[36]
     assert trial.object_path.endswith("obj_0036_box.sdf")
-    results = {}
-    for system in ("tactile", "tactile_family"):
-        config = configure(load_system_config(system), trial.object_path, trial.friction)
-        config = dataclasses.replace(config, trial=dataclasses.replace(config.trial,
-                                                                       max_time=150.0))
-        results[system] = run_trial(config, trial.target)
-    paper, family = results["tactile"], results["tactile_family"]
+    paper, family = (push_for_150_s(load_system_config(system), trial)
+                     for system in ("tactile", "tactile_family"))
     assert not paper.summary.success and paper.summary.min_distance > 0.1
     # It circles: in the last 100 s the base turns through more than half a turn (3.9 rad
     # measured) while the contact point stays 0.1-1.5 m from the target.
@@ -49,18 +54,14 @@ def test_no_realignment_near_the_target_delivers_a_cylinder(tmp_path):
     trial = family_specs("val", FAMILY_SIZES["val"], FAMILY_SEED, tmp_path)[45]
     assert trial.object_path.endswith("obj_0045_cylinder.sdf")
     family = load_system_config("tactile_family")
-    results = {}
-    for name, distance in (("realigning", 0.0), ("not near", 0.15)):
-        rps = dataclasses.replace(family.rps, realign_min_distance=distance)
-        config = configure(dataclasses.replace(family, rps=rps), trial.object_path,
-                           trial.friction)
-        config = dataclasses.replace(config, trial=dataclasses.replace(config.trial,
-                                                                       max_time=150.0))
-        results[name] = run_trial(config, trial.target)
-    realigning, near = results["realigning"], results["not near"]
+    realigning, near = (
+        push_for_150_s(dataclasses.replace(
+            family, rps=dataclasses.replace(family.rps, realign_min_distance=distance)), trial)
+        for distance in (0.0, 0.15))
     assert not realigning.summary.success and realigning.summary.min_distance > 0.07
-    # after its closest approach it realigns and ends farther than 0.2 m away
-    modes = realigning.series["rps_mode"]
-    assert np.any(modes == RpsMode.REALIGN)
-    assert np.nanmax(realigning.series["contact_distance"][-500:]) > 0.2
+    # after its closest approach it realigns and, in its last 50 s, gets farther than 0.2 m
+    distance = realigning.series["contact_distance"]
+    closest = int(np.nanargmin(distance))
+    assert np.any(realigning.series["rps_mode"][closest:] == RpsMode.REALIGN)
+    assert np.nanmax(distance[-500:]) > 0.2
     assert near.summary.success and near.summary.sim_time < 100.0

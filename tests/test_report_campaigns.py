@@ -75,6 +75,23 @@ def write_info(folder, condition, campaign, model_dir, digest):
         "model": {"model_dir": model_dir, "sha256": {"cpm.pt": digest}}}))
 
 
+def skin_folder(folder, objects, system, overrides=(), info=True):
+    """`folder` holding one delivered skin push by `system` (no CPM model) of OBJECTS'
+    obj_0000_t_shape, with an evaluation.json of family-novel if `info`."""
+    spec = TrialSpec(system, str(objects / "obj_0000_t_shape.sdf"), "0.3,0.4", (1.5, 0.5), 0,
+                     tuple(overrides))
+    summary = TrialSummary(system, spec.object, [0.3, 0.4], [1.5, 0.5], True, "success",
+                           0.02, 3.0, 0.1, 0.02, 4.0, 1.0, 4.0, success_estimated=True)
+    series = make_series(0.1, 0.1, 0.1)
+    del series["estimated_contact"]
+    TrialStore(folder).add(spec, TrialResult(summary, series))
+    if info:
+        (folder / "evaluation.json").write_text(json.dumps({
+            "condition": "contact sensor family novel", "system": system,
+            "campaign": "family-novel"}))
+    return folder
+
+
 @pytest.fixture(scope="module")
 def campaigns(tmp_path_factory):
     """family-test for two models (objects in OUT/objects/test with family.json) and paper-tt
@@ -236,14 +253,8 @@ def test_grouped_report_through_the_cli(campaigns, tmp_path):
 def test_a_family_folder_without_evaluation_json_names_its_split(tmp_path):
     objects = tmp_path / "skin" / "objects" / "novel"
     write_manifest(objects, [("obj_0000_t_shape", (0.3, 0.4))])
-    store = TrialStore(tmp_path / "skin")
-    spec = TrialSpec("tactile", str(objects / "obj_0000_t_shape.sdf"), "0.3,0.4", (1.5, 0.5))
-    summary = TrialSummary("tactile", spec.object, [0.3, 0.4], [1.5, 0.5], True, "success",
-                           0.02, 3.0, 0.1, 0.02, 4.0, 1.0, 4.0, success_estimated=True)
-    series = make_series(0.1, 0.1, 0.1)
-    del series["estimated_contact"]
-    store.add(spec, TrialResult(summary, series))
-    (evaluation,) = load_evaluations([tmp_path / "skin"])
+    (evaluation,) = load_evaluations([skin_folder(tmp_path / "skin", objects, "tactile",
+                                                  info=False)])
     # not the paper's "contact sensor" baseline (TT), whose published figures it would get
     assert (evaluation.condition, evaluation.campaign) == ("contact sensor family novel",
                                                            "family-novel")
@@ -277,36 +288,20 @@ def test_same_model_told_apart_by_overrides(campaigns, tmp_path):
                              "LiDAR TT (lidar_paper)"]   # the trials' "[path=value]" form
 
 
-def _skin_folder(folder, objects, system, overrides=()):
-    """A family-novel folder of one delivered skin push by `system` (no CPM model)."""
-    store = TrialStore(folder)
-    spec = TrialSpec(system, str(objects / "obj_0000_t_shape.sdf"), "0.3,0.4", (1.5, 0.5), 0,
-                     tuple(overrides))
-    summary = TrialSummary(system, spec.object, [0.3, 0.4], [1.5, 0.5], True, "success",
-                           0.02, 3.0, 0.1, 0.02, 4.0, 1.0, 4.0, success_estimated=True)
-    series = make_series(0.1, 0.1, 0.1)
-    del series["estimated_contact"]
-    store.add(spec, TrialResult(summary, series))
-    (folder / "evaluation.json").write_text(json.dumps({
-        "condition": "contact sensor family novel", "system": system,
-        "campaign": "family-novel"}))
-    return folder
-
-
 def test_two_skin_systems_on_one_campaign_are_named_by_system(tmp_path):
     # no model tells the skin's folders apart: the systems do, then system and overrides
     objects = tmp_path / "objects" / "novel"
     write_manifest(objects, [("obj_0000_t_shape", (0.3, 0.4))])
-    paper = _skin_folder(tmp_path / "paper_law", objects, "tactile")
-    family = _skin_folder(tmp_path / "family_law", objects, "tactile_family")
+    paper = skin_folder(tmp_path / "paper_law", objects, "tactile")
+    family = skin_folder(tmp_path / "family_law", objects, "tactile_family")
     names = [e.condition for e in load_evaluations([family, paper])]
     assert names == ["contact sensor family novel (tactile)",
                      "contact sensor family novel (tactile_family)"]
-    slower = _skin_folder(tmp_path / "slower", objects, "tactile", [("rps.k_v", 0.2)])
+    slower = skin_folder(tmp_path / "slower", objects, "tactile", [("rps.k_v", 0.2)])
     names = sorted(e.condition for e in load_evaluations([family, paper, slower]))
     assert names == ["contact sensor family novel (tactile [rps.k_v=0.2])",
                      "contact sensor family novel (tactile)",
                      "contact sensor family novel (tactile_family)"]
-    twin = _skin_folder(tmp_path / "twin", objects, "tactile")
+    twin = skin_folder(tmp_path / "twin", objects, "tactile")
     with pytest.raises(ValueError, match=r"paper_law.*twin.*same system, model and overrides"):
         load_evaluations([paper, family, twin])
