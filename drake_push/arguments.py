@@ -62,8 +62,8 @@ def split_list(text: str) -> list[str]:
 
 
 def parse_targets(text: str) -> list[tuple[float, float]]:
-    """'2,2;-2,0' → [(2, 2), (-2, 0)]; the names tt, val, nt stand for the paper's sets and can
-    be mixed in ('nt;3,0')."""
+    """'2,2;-2,0' → [(2, 2), (-2, 0)]; the names tt, val, nt (the paper's sets) and near-val
+    (paper-near-val's) stand for their targets and can be mixed in ('nt;3,0')."""
     targets = []
     for part in (p.strip() for p in text.split(";")):
         if part in TARGET_SETS:

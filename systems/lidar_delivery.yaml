@@ -11,14 +11,20 @@
 # few cm out the paper's law turns the robot by atan(e/‖d‖) on an estimate error e, which pivoted
 # the box off the bumper in the pushes that timed out 4.8-6.1 cm from their targets (0.1 m chosen
 # on paper-val: 36/36 delivered, against 34/36 without it, 35/36 with 0.2 m, 28/36 with 0.4 m).
+# Within 0.15 m of the target it does not realign (rps.realign_min_distance, as the skin's
+# tactile_family): near it, the realigning slide drags a cylinder off the line to the target and
+# the turn after it sweeps it back to the bumper's end, so the push circles until its time runs
+# out. Chosen on paper-near-val (targets 1.25 m away; docs/index.md, "Realigning near the
+# target"): by the paper's verdict 47/48 against 41/48 without it, by the true contact 35/48 both.
 # A stop at exactly 5 cm by the estimate leaves the true contact point sqrt(5² + e²) cm away for a
 # lateral error e of the estimate (docs/index.md, "Delivering the object").
-description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS heading 10 cm beyond the target, stopping 2.5 cm (a point contact: 1 cm) inside it or at its closest approach"
+description: "LiDAR -> descriptor -> CPM trained on its own pushes -> RPS heading 10 cm beyond the target, no realignment within 15 cm of it, stopping 2.5 cm (a point contact: 1 cm) inside it or at its closest approach"
 contact_source: lidar
 cpm:
   model_dir: cpm_dagger
 rps:
   heading_lookahead: 0.1
+  realign_min_distance: 0.15
   stop:
     margin: 0.025
     point_margin: 0.01

@@ -34,6 +34,7 @@ from drake_push.experiments.executors import (
     worker_allocator,
 )
 from drake_push.experiments.paper import (
+    NEAR_VAL_TARGETS,
     NT_TARGETS,
     PRESETS,
     RECORD_SYSTEM,
@@ -162,7 +163,8 @@ def test_apply_overrides_copies_and_converts():
 
 
 def test_presets_counts_targets_and_systems():
-    counts = {"paper-train": 156, "paper-val": 36, "paper-tt": 144, "paper-nt": 72}
+    counts = {"paper-train": 156, "paper-val": 36, "paper-tt": 144, "paper-nt": 72,
+              "paper-near-val": 48}
     family = {"family-train", "family-val", "family-test", "family-novel"}
     assert set(PRESETS) == set(counts) | family  # the family's: tests/test_family_presets.py
     for name, count in counts.items():
@@ -173,7 +175,7 @@ def test_presets_counts_targets_and_systems():
         assert {s.friction for s in specs} == {"mu1", "mu2"}
     assert {s.system for s in preset_specs("paper-train")} == {RECORD_SYSTEM}
     assert {s.system for s in preset_specs("paper-val")} == {RECORD_SYSTEM}
-    for name in ("paper-tt", "paper-nt"):
+    for name in ("paper-tt", "paper-nt", "paper-near-val"):
         with pytest.raises(ValueError, match="needs a system"):
             preset_specs(name)
 
@@ -183,6 +185,13 @@ def test_presets_counts_targets_and_systems():
     assert len(set(NT_TARGETS)) == 12
     assert not set(NT_TARGETS) & (set(TT_TARGETS) | set(VAL_TARGETS))
     assert np.allclose(np.hypot(*np.array(NT_TARGETS).T), 2.5, atol=1e-3)
+    near = np.array(NEAR_VAL_TARGETS)
+    assert len(set(NEAR_VAL_TARGETS)) == 8
+    assert not set(NEAR_VAL_TARGETS) & (set(TT_TARGETS) | set(VAL_TARGETS) | set(NT_TARGETS))
+    assert np.allclose(np.hypot(*near.T), 1.25, atol=1e-3)
+    # 22.5° off the axes and diagonals: between the TT grid's near targets, one per octant
+    angles = np.sort(np.degrees(np.arctan2(near[:, 1], near[:, 0])) % 360)
+    assert np.allclose(angles, 22.5 + 45 * np.arange(8), atol=0.1)
 
     train = preset_specs("paper-train")
     contact = [s for s in train if not s.overrides]
@@ -195,6 +204,7 @@ def test_presets_counts_targets_and_systems():
     assert {s.target for s in preset_specs("paper-val")} == set(VAL_TARGETS)
     assert {s.target for s in preset_specs("paper-tt", "x")} == set(TT_TARGETS)
     assert {s.target for s in preset_specs("paper-nt", "x")} == set(NT_TARGETS)
+    assert {s.target for s in preset_specs("paper-near-val", "x")} == set(NEAR_VAL_TARGETS)
 
 
 def test_no_contact_trial_never_touches_the_object():

@@ -81,10 +81,11 @@ def test_demo_runs_skin_lidar_cpm_and_delivery_and_writes_replays_plot_and_summa
 
 def test_argument_lists():
     from drake_push.arguments import parse_frictions, parse_seeds, parse_targets, split_list
-    from drake_push.experiments.paper import NT_TARGETS
+    from drake_push.experiments.paper import NEAR_VAL_TARGETS, NT_TARGETS
 
     assert parse_targets("2,2;-2,0") == [(2.0, 2.0), (-2.0, 0.0)]
     assert parse_targets("nt;3,0") == [*NT_TARGETS, (3.0, 0.0)]
+    assert parse_targets("near-val") == list(NEAR_VAL_TARGETS)
     with pytest.raises(ValueError, match=r"invalid target '2' in --targets '2'"):
         parse_targets("2")
     assert parse_frictions("mu1, 0.3,0.4;mu2") == ["mu1", "0.3,0.4", "mu2"]

@@ -236,7 +236,7 @@ def test_conditions_name_the_estimator_and_stop_variants():
     assert condition_name("lidar_delivery", "NT") == "LiDAR delivery NT"   # a shipped system
 
 
-def test_the_delivery_system_differs_from_lidar_in_its_stop_heading_and_model():
+def test_the_delivery_system_differs_from_lidar_in_its_stop_heading_realignment_and_model():
     from drake_push.resources import data_dir
     from drake_push.station.config import load_system_config  # noqa: I001
 
@@ -247,7 +247,12 @@ def test_the_delivery_system_differs_from_lidar_in_its_stop_heading_and_model():
             delivery.rps.stop.margin_for(ContactType.POINT)) == (0.025, 0.01)
     # the heading measured to 10 cm beyond the target (rps.heading_lookahead)
     assert delivery.rps.heading_lookahead == 0.1 and lidar.rps.heading_lookahead == 0.0
-    assert dataclasses.replace(delivery.rps, stop=StopRule(), heading_lookahead=0.0) == lidar.rps
+    # no realignment within 15 cm of the target, as the skin's tactile_family
+    assert delivery.rps.realign_min_distance == 0.15 == \
+        load_system_config("tactile_family").rps.realign_min_distance
+    assert lidar.rps.realign_min_distance == 0.0
+    assert dataclasses.replace(delivery.rps, stop=StopRule(), heading_lookahead=0.0,
+                               realign_min_distance=0.0) == lidar.rps
     # the CPM trained on its own pushes (models/cpm_dagger), shipped beside the paper's models/cpm
     assert delivery.cpm.resolved_model_dir() == data_dir("models") / "cpm_dagger"
     assert dataclasses.replace(delivery.cpm, model_dir="") == lidar.cpm

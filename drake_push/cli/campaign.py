@@ -63,7 +63,7 @@ def register(subparsers) -> None:
                           help="custom grid: comma-separated friction sets (default: mu1,mu2); "
                                "numbers pair up as OBJECT_GROUND,OBJECT_ROBOT")
     campaign.add_argument("--targets", default=None,
-                          help="custom grid: 'X,Y' pairs separated by ';' or tt, val, nt")
+                          help="custom grid: 'X,Y' pairs separated by ';' or tt, val, nt, near-val")
     campaign.add_argument("--seeds", default=None, help="custom grid: seeds, e.g. 0,1,2")
     add_campaign_run_arguments(campaign)
     _add_limit(campaign)

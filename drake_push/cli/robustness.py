@@ -47,7 +47,7 @@ def register(subparsers) -> None:
     parser.add_argument("--objects", default=",".join(PAPER_OBJECTS))
     parser.add_argument("--frictions", default=",".join(PAPER_FRICTIONS))
     parser.add_argument("--targets", default="nt",
-                        help="'X,Y' pairs separated by ';', or tt, val, nt (default: nt)")
+                        help="'X,Y' pairs separated by ';', or tt, val, nt, near-val (default: nt)")
     parser.add_argument("--max-time", type=positive_float, default=None,
                         help="simulated time limit per trial (s)")
     parser.add_argument("--model", type=Path, default=None, metavar="DIR",

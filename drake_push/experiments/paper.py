@@ -7,6 +7,8 @@ Presets (objects box, cylinder, nonuniform_box; frictions mu1, mu2):
   paper-val    3 × 2 × the 6 validation targets (±3, ±3), (0, ±3), system `tactile_record` = 36.
   paper-tt     3 × 2 × 24 TT targets = 144, system chosen by the user.
   paper-nt     3 × 2 × 12 NT targets = 72, system chosen by the user.
+  paper-near-val  3 × 2 × the 8 NEAR_VAL_TARGETS = 48, system chosen by the user: the
+               controller's tuning split near the robot, where the TT grid's misses lie.
 
 Family presets (docs/family.md): trials on the procedural object family, each on its own object
 (written into the campaign folder's `objects/<split>/` before the trials start) with its own
@@ -25,6 +27,12 @@ object × friction × side, `world.placement.lateral` = ±1.0 m (object centre 1
 bumper spans ±0.30 m) and `world.placement.gap` = 0.5 m, target (-2, 0) behind the robot, for 60 s
 (`trial.max_time`): the base creeps 0.6 m ahead beside the object, which the bumper never touches
 and which stays outside the ROI (|y| < 0.30 m), so a longer trial would only repeat its windows.
+
+Near validation targets (not published): 8 points on the ring of radius 1.25 m at 22.5° + k·45°
+(rounded to the mm), between the TT grid's near targets (1 m and 1.41 m away) and none of its or
+the NT ring's: paper-val's targets are all 3–4.2 m away, and the controller's settings that
+matter near the target (docs/index.md, "Delivering the object") are tuned on these instead,
+never on paper-tt or paper-nt. No CPM is trained or validated on them.
 
 NT targets (not published): 12 points on the ring of radius 2.5 m at 30° steps from +x (rounded to
 the mm): none is a TT or validation target, all lie within the TT range of distances (1-2.83 m).
@@ -51,7 +59,13 @@ NT_TARGETS = tuple((round(NT_RADIUS * math.cos(math.radians(a)), 3) + 0.0,
                     round(NT_RADIUS * math.sin(math.radians(a)), 3) + 0.0)
                    for a in range(0, 360, 30))
 """12 new targets (m): the ring of radius 2.5 m at 30° steps from +x (our choice)."""
-TARGET_SETS = {"tt": TT_TARGETS, "val": VAL_TARGETS, "nt": NT_TARGETS}
+NEAR_VAL_RADIUS = 1.25
+NEAR_VAL_TARGETS = tuple((round(NEAR_VAL_RADIUS * math.cos(math.radians(a)), 3) + 0.0,
+                          round(NEAR_VAL_RADIUS * math.sin(math.radians(a)), 3) + 0.0)
+                         for a in (22.5 + 45 * k for k in range(8)))
+"""8 near validation targets (m): the ring of radius 1.25 m at 22.5° + k·45° (our choice)."""
+TARGET_SETS = {"tt": TT_TARGETS, "val": VAL_TARGETS, "nt": NT_TARGETS,
+               "near-val": NEAR_VAL_TARGETS}
 
 RECORD_SYSTEM = "tactile_record"
 """The system of the data-collection presets: tactile RPS while LiDAR/RGB-D are recorded."""
@@ -69,6 +83,8 @@ PRESETS = {
     "paper-val": f"validation set: 3 objects x mu1, mu2 x 6 targets = 36 (system {RECORD_SYSTEM})",
     "paper-tt": "test on the training targets: 3 objects x mu1, mu2 x 24 TT targets = 144",
     "paper-nt": "test on new targets: 3 objects x mu1, mu2 x 12 NT targets = 72",
+    "paper-near-val": "controller tuning near the robot: 3 objects x mu1, mu2 x 8 targets "
+                      "1.25 m away = 48",
 }
 FAMILY_SIZES = {"train": 240, "val": 48, "test": 48, "novel": 48}
 """Trials (= objects) of each family split."""
@@ -80,13 +96,14 @@ PRESETS.update({
                        + ", ring targets" + (f" (system {RECORD_SYSTEM})" if split in
                                              ("train", "val") else "")
     for split, n in FAMILY_SIZES.items()})
-_PRESET_NEEDS_SYSTEM = ("paper-tt", "paper-nt", "family-test", "family-novel")
+_PRESET_NEEDS_SYSTEM = ("paper-tt", "paper-nt", "paper-near-val", "family-test", "family-novel")
 
 CONTACT_SENSOR = "contact sensor"
 """The condition of the skin on the TT targets, the paper's baseline."""
 CONDITION_ORDER = (CONTACT_SENSOR, "LiDAR TT", "LiDAR NT", "RGB-D NT")
 """Table order of the paper's conditions; any others follow alphabetically."""
 CAMPAIGN_TARGET_SETS = {"paper-tt": "TT", "paper-nt": "NT", "paper-val": "val",
+                        "paper-near-val": "near val",
                         "paper-train": "train", "family-train": "family train",
                         "family-val": "family val", "family-test": "family test",
                         "family-novel": "family novel"}
@@ -156,7 +173,8 @@ def preset_specs(name: str, system: str | None = None, objects_dir=None) -> list
     if name == "paper-train":
         return (grid_specs(system, PAPER_OBJECTS, PAPER_FRICTIONS, TT_TARGETS)
                 + no_contact_specs(system))
-    targets = {"paper-val": VAL_TARGETS, "paper-tt": TT_TARGETS, "paper-nt": NT_TARGETS}[name]
+    targets = {"paper-val": VAL_TARGETS, "paper-tt": TT_TARGETS, "paper-nt": NT_TARGETS,
+               "paper-near-val": NEAR_VAL_TARGETS}[name]
     return grid_specs(system, PAPER_OBJECTS, PAPER_FRICTIONS, targets)
 
 
