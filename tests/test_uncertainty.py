@@ -170,7 +170,7 @@ def test_ensemble_trains_saves_and_loads(data, base, tmp_path):
     sidecar = json.loads((folder / "model.json").read_text())
     assert sidecar["format"] == "drake-push cpm v2"
     assert sidecar["uncertainty"] == {"method": "ensemble", "members": 3, "sigma_floor_m": 0.001,
-                                         "sigma_scale": 1.0}
+                                         "sigma_scale": 1.0, "sigma_scale_by_type": {}}
     assert {entry["path"] for entry in sidecar["files"].values()} == \
         {"cle.pt", "cle_1.pt", "cle_2.pt", "cte.pt"}
     assert all(len(entry["sha256"]) == 64 for entry in sidecar["files"].values())

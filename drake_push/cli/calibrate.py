@@ -1,11 +1,11 @@
 """`drake-push calibrate`: fit the σ_l scale of a CPM with uncertainty on validation windows.
 
     drake-push calibrate --model runs/unc/heteroscedastic --data runs/repro/data/windows.npz \
-                         --out runs/unc/heteroscedastic_calibrated [--descriptor lidar]
+                         --out runs/unc/heteroscedastic_calibrated [--descriptor lidar] [--by-type]
 
-writes the model with `uncertainty.sigma_scale` fitted (`drake_push.perception.recalibration`)
-and its reliability figure calibration.png to OUT (which may be the model folder itself), and
-prints the 1σ / 2σ coverage before, after and cross-fitted by trial parity.
+writes the model with `uncertainty.sigma_scale` (with --by-type also `sigma_scale_by_type`)
+fitted (`drake_push.perception.recalibration`) and its reliability figure calibration.png to OUT
+(which may be the model folder itself), and prints the 1σ / 2σ coverage before, after and cross-fitted by trial parity.
 """
 
 import argparse
@@ -28,6 +28,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--descriptor", default="lidar",
                         help="which descriptor's windows: lidar or rgbd, or lidar_end_x / "
                              "rgbd_end_x for a model on the ends (default: lidar)")
+    parser.add_argument("--by-type", action="store_true",
+                        help="also fit one factor for each contact type the CTE estimates "
+                             "(point, line), on the windows it reads as that type")
     parser.set_defaults(func=cmd_calibrate)
     return parser
 
@@ -42,10 +45,13 @@ def cmd_calibrate(args) -> int:
     # lazy: recalibration imports torch (≈ 1 s), which no other command's parser should pay for
     from drake_push.perception.recalibration import FIGURE, calibrate_model_dir
 
-    report = calibrate_model_dir(args.model, args.data, args.out, args.descriptor)
+    report = calibrate_model_dir(args.model, args.data, args.out, args.descriptor,
+                                 by_type=args.by_type)
     fitted = report["fitted_on"]
     print(f"σ_l scale {report['sigma_scale']:.4f}, fitted on {fitted['windows']} validation "
           f"windows with contact ({fitted['trials']} trials); nominal 68.3 % / 95.4 %")
+    for name, factor in report["sigma_scale_by_type"].items():
+        print(f"  where the CTE reads a {name}: σ_l scale {factor:.4f}")
     print(f"  before:     {_coverage(report['before'])}")
     print(f"  calibrated: {_coverage(report['calibrated'])}")
     for row in report["cross_fit"]:

@@ -12,8 +12,9 @@
 
 A model without uncertainty is written as "drake-push cpm v1", exactly as before the
 uncertainty methods existed; one with uncertainty as "drake-push cpm v2", which adds the
-`uncertainty` object ({method, members, sigma_floor_m, sigma_scale}; a folder written before
-`sigma_scale` existed loads with 1) and, for an ensemble, the files `cle_1` …; the
+`uncertainty` object ({method, members, sigma_floor_m, sigma_scale, sigma_scale_by_type}; a
+folder written before `sigma_scale` existed loads with 1, one without `sigma_scale_by_type`
+with none) and, for an ensemble, the files `cle_1` …; the
 heteroscedastic CLE's head has `architecture.cle_outputs` = 2. Both load;
 a v1 folder gives a model whose σ_l is NaN.
 
@@ -37,6 +38,7 @@ from drake_push.io import atomic_path, write_text_atomic
 from drake_push.validation import is_real
 from drake_push.perception.models import (
     CLASS_NAMES,
+    SCALED_TYPES,
     UNCERTAINTY_METHODS,
     ContactLocationEstimator,
     ContactTypeEstimator,
@@ -117,7 +119,10 @@ def save_cpm(model: CpmModel, model_dir) -> Path:
                          "cte_outputs": len(model.class_names)},
         **({"uncertainty": {"method": model.uncertainty, "members": len(model.cles),
                             "sigma_floor_m": float(model.sigma_floor),
-                            "sigma_scale": float(model.sigma_scale)}} if uncertain else {}),
+                            "sigma_scale": float(model.sigma_scale),
+                            "sigma_scale_by_type": {name: float(factor) for name, factor
+                                                    in model.sigma_scale_by_type.items()}}}
+           if uncertain else {}),
         "class_names": list(model.class_names),
         "descriptor": model.descriptor.to_dict(),
         "scalers": {"input": model.input_scaler.to_dict(), "l": model.l_scaler.to_dict()},
@@ -196,16 +201,16 @@ def _load_state(net, model_dir: Path, sidecar: dict, name: str, json_path: Path)
                               f"{first}") from None
 
 
-def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, float, type]:
-    """(method, CLE networks, σ floor (m), σ scale, CLE class) of a sidecar; v1 has no
-    uncertainty."""
+def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, float, type, dict]:
+    """(method, CLE networks, σ floor (m), σ scale, CLE class, σ scales by type) of a sidecar;
+    v1 has no uncertainty."""
     outputs = sidecar.get("architecture", {}).get("cle_outputs", 1)
     if outputs not in (1, 2):
         raise CheckpointError(f"{json_path}: architecture.cle_outputs is {outputs!r}, expected "
                               f"1 (l) or 2 (l and its log-variance)")
     net = HeteroscedasticCLE if outputs == 2 else ContactLocationEstimator
     if sidecar["format"] == FORMAT:
-        return "none", 1, 0.0, 1.0, net
+        return "none", 1, 0.0, 1.0, net, {}
     entry = _field(sidecar, json_path, "uncertainty")
     method, members, floor = (entry.get(key) if isinstance(entry, dict) else None
                               for key in ("method", "members", "sigma_floor_m"))
@@ -225,10 +230,18 @@ def _uncertainty(sidecar: dict, json_path: Path) -> tuple[str, int, float, float
     if not (is_real(scale) and math.isfinite(scale) and scale > 0):
         raise CheckpointError(f"{json_path}: uncertainty.sigma_scale is {scale!r}, expected "
                               f"a finite number > 0")
+    by_type = entry.get("sigma_scale_by_type", {})
+    if not isinstance(by_type, dict) or any(
+            name not in SCALED_TYPES or not (is_real(f) and math.isfinite(f) and f > 0)
+            for name, f in by_type.items()):
+        raise CheckpointError(f"{json_path}: uncertainty.sigma_scale_by_type is {by_type!r}, "
+                              f"expected an object of finite numbers > 0 keyed by "
+                              f"{' / '.join(SCALED_TYPES)}")
     if method == "heteroscedastic" and outputs != 2:
         raise CheckpointError(f"{json_path}: a heteroscedastic CLE has "
                               f"architecture.cle_outputs 2, got {outputs!r}")
-    return method, members, float(floor), float(scale), net
+    return method, members, float(floor), float(scale), net, \
+        {name: float(f) for name, f in by_type.items()}
 
 
 def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = None,
@@ -267,7 +280,7 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     if problem is not None:
         raise DescriptorMismatchError(f"the CPM in {model_dir} does not fit this system: "
                                       f"{problem}")
-    _, members, floor, scale, cle_class = _uncertainty(sidecar, json_path)
+    _, members, floor, scale, cle_class, by_type = _uncertainty(sidecar, json_path)
     try:
         cles = [cle_class(**sizes) for _ in range(members)]
         cte = ContactTypeEstimator(**sizes)
@@ -280,6 +293,7 @@ def load_cpm(model_dir, descriptor_config=None, descriptor_kind: str | None = No
     try:
         return CpmModel(cle=cles[0], cte=cte, input_scaler=input_scaler, l_scaler=l_scaler,
                         descriptor=descriptor, class_names=class_names, metadata=metadata,
-                        cle_members=tuple(cles[1:]), sigma_floor=floor, sigma_scale=scale)
+                        cle_members=tuple(cles[1:]), sigma_floor=floor, sigma_scale=scale,
+                        sigma_scale_by_type=by_type)
     except ValueError as error:
         raise CheckpointError(f"{json_path} is inconsistent: {error}") from None

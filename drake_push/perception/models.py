@@ -40,6 +40,8 @@ from torch import nn  # noqa: E402
 
 CLASS_NAMES = tuple(t.name.lower() for t in ContactType)
 """CTE class names, index = ContactType value: ('none', 'point', 'line')."""
+SCALED_TYPES = CLASS_NAMES[1:]
+"""The contact types that can have a σ factor of their own (`CpmModel.sigma_scale_by_type`)."""
 HIDDEN_SIZE = 32
 NUM_LAYERS = 2
 WINDOW = 20
@@ -202,6 +204,10 @@ class CpmModel:
     sigma_scale: float = 1.0
     """Calibration factor of the networks' σ_net (> 0; 1 as trained), fitted after training on
     validation windows (`drake_push.perception.recalibration`)."""
+    sigma_scale_by_type: dict = field(default_factory=dict)
+    """Calibration factors by the contact type the CTE estimates ({"point": s, "line": s},
+    each > 0), used instead of `sigma_scale` in the windows it reads as that type; empty (as
+    trained): `sigma_scale` in every window (`sigma_scales`)."""
 
     def __post_init__(self):
         self.cle_members = tuple(self.cle_members)
@@ -219,6 +225,12 @@ class CpmModel:
             raise ValueError(f"CpmModel.sigma_floor must be a finite number >= 0 (m), got "
                              f"{floor!r}")
         check_positive("CpmModel.sigma_scale", self.sigma_scale)
+        self.sigma_scale_by_type = dict(self.sigma_scale_by_type)
+        for name, factor in self.sigma_scale_by_type.items():
+            if name not in SCALED_TYPES:
+                raise ValueError(f"CpmModel.sigma_scale_by_type has the type {name!r}, "
+                                 f"expected one of {SCALED_TYPES}")
+            check_positive(f"CpmModel.sigma_scale_by_type[{name!r}]", factor)
         if self.input_scaler.num_features != self.descriptor.S:
             raise ValueError(f"CpmModel: input scaler has {self.input_scaler.num_features} "
                              f"features, the descriptor S = {self.descriptor.S}")
@@ -336,6 +348,17 @@ def _network_outputs(model: CpmModel, scaled: np.ndarray, batch_size: int):
     return np.concatenate(logits), np.concatenate(means, axis=1), variances
 
 
+def sigma_scales(contact_type, scale: float, by_type: dict) -> np.ndarray:
+    """The σ factor of each window (N,) from its estimated contact type (N,) (a ContactType
+    value): the factor of `by_type` ({"point"|"line": factor}) for that type where it has
+    one, else `scale` (`CpmModel.sigma_scale` and `.sigma_scale_by_type`)."""
+    kind = np.rint(np.asarray(contact_type, dtype=np.float64))
+    factors = np.full(kind.shape, float(scale))
+    for name, factor in by_type.items():
+        factors[kind == CLASS_NAMES.index(name)] = factor
+    return factors
+
+
 def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     """Raw windows (N, T, S) or one window (T, S) (m, oldest first) -> (contact [type, l]
     (N, 2), probabilities (N, 3), raw l̂ (N,) in m before zeroing for type none, σ_l (N,) in m);
@@ -343,7 +366,8 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
 
     l̂ is the CLE's output, for an ensemble the members' mean; σ_l the standard deviation of
     the Gaussian mixture of the members (`mixture_moments`: their spread, plus the variance
-    head's variance when they have one), unscaled to metres, times `model.sigma_scale`, with
+    head's variance when they have one), unscaled to metres, times the window's factor
+    (`sigma_scales`: `model.sigma_scale`, or the factor of its estimated type), with
     `model.sigma_floor` added in quadrature. σ_l describes l̂ also where the type is none. It
     is NaN for a model without uncertainty ('none'); a non-finite σ_l from the networks (an
     overflowing log-variance) is returned as it is, never replaced. T and S must be the model's (`model.descriptor.window`,
@@ -354,13 +378,15 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     logits, means, variances = _network_outputs(model, scaled, batch_size)
     if model.uncertainty == "none":
         l_scaled = means[0]
+        contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
         sigma = np.full(len(l_scaled), np.nan)
     else:
         l_scaled, variance = mixture_moments(means, variances)
+        contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
+        scale = model.l_scaler.scale[0] * sigma_scales(contact[:, 0], model.sigma_scale,
+                                                       model.sigma_scale_by_type)
         with np.errstate(over="ignore", invalid="ignore"):
-            sigma = np.sqrt(variance * (model.l_scaler.scale[0] * model.sigma_scale) ** 2
-                            + model.sigma_floor ** 2)
-    contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
+            sigma = np.sqrt(variance * scale ** 2 + model.sigma_floor ** 2)
     l_raw = model.l_scaler.inverse_transform(l_scaled.astype(np.float64))
     if single:
         return contact[0], probabilities[0], l_raw[0], sigma[0]
