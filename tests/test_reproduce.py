@@ -15,7 +15,8 @@ from drake_push.experiments.reproduce import EVALUATED, make_plan, reproduce
 @pytest.mark.parametrize("source, campaign, expected", [
     ("tactile", "paper-tt", "contact sensor"), ("tactile", "paper-nt", "contact sensor NT"),
     ("lidar", "paper-tt", "LiDAR TT"), ("lidar", "paper-nt", "LiDAR NT"),
-    ("rgbd", "paper-nt", "RGB-D NT")])
+    ("rgbd", "paper-nt", "RGB-D NT"), ("tactile", "paper-near-val", "contact sensor near val"),
+    ("lidar_delivery", "paper-near-val", "LiDAR delivery near val")])
 def test_condition_names_follow_the_paper(source, campaign, expected):
     assert condition_name(source, campaign_target_set(campaign)) == expected
 
