@@ -66,6 +66,23 @@ def test_evaluate_refuses_a_folder_of_another_model(tmp_path):
     assert not (out / "trials").exists()  # refused before running anything
 
 
+def test_evaluate_refuses_a_folder_of_the_same_networks_calibrated_otherwise(tmp_path):
+    """`drake-push calibrate` keeps the network files (their digests) and changes σ_l, so the
+    calibration recorded in evaluation.json is compared too."""
+    from drake_push.experiments.evaluate import _model_files, evaluated_config
+
+    shipped = _model_files(evaluated_config("lidar_sigma")[0])
+    assert shipped["uncertainty"]["sigma_scale_by_type"]  # what the record holds
+    out = tmp_path / "sigma-nt"
+    out.mkdir()
+    other = {**shipped, "uncertainty": {**shipped["uncertainty"], "sigma_scale_by_type": {}}}
+    (out / "evaluation.json").write_text(json.dumps({"condition": "LiDAR σ-stop NT",
+                                                     "model": other}))
+    with pytest.raises(ValueError, match="with another σ_l calibration"):
+        evaluate("lidar_sigma", "paper-nt", out, progress=False)
+    assert not (out / "trials").exists()
+
+
 def test_cli_errors_are_one_line(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["evaluate", "--system", "tactile", "--campaign", "paper-tt", "--model", "x",

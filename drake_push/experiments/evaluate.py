@@ -69,25 +69,37 @@ def machine_info() -> dict:
 
 def _model_files(config) -> dict:
     """{'model_dir': str, 'sha256': {file: digest}} of a CPM system's model (its sidecar's
-    digests, so the .pt files are not read twice); {} for a system without a CPM."""
+    digests, so the .pt files are not read twice), with 'uncertainty' (the sidecar's: method,
+    σ floor and factors) for a model with σ_l; {} for a system without a CPM."""
     if config.contact_source == "tactile" or not config.cpm.uses_model:
         return {}
     # lazy: the checkpoint module imports torch (≈ 1 s), which skin-only evaluations never need
     from drake_push.perception.checkpoint import read_sidecar
 
     model_dir = config.cpm.resolved_model_dir()
-    files = read_sidecar(model_dir).get("files", {})
-    return {"model_dir": str(model_dir),
-            "sha256": {name: entry.get("sha256") for name, entry in sorted(files.items())}}
+    sidecar = read_sidecar(model_dir)
+    files = sidecar.get("files", {})
+    record = {"model_dir": str(model_dir),
+              "sha256": {name: entry.get("sha256") for name, entry in sorted(files.items())}}
+    if "uncertainty" in sidecar:
+        record["uncertainty"] = sidecar["uncertainty"]
+    return record
 
 
 def _check_same_model(out: Path, previous: dict, model: dict) -> None:
     """Refuses to add trials of `model` to a folder whose evaluation.json (`previous`) names
-    another model."""
+    another model, or the same networks with another σ_l calibration."""
     before = (previous.get("model") or {}).get("sha256")
     if model and before and before != model["sha256"]:
         raise ValueError(f"{out} holds trials of another CPM model (sha256 {before}) than "
                          f"{model['model_dir']} ({model['sha256']}); evaluate into a new folder")
+    # the same networks with another σ_l calibration (`drake-push calibrate`) push otherwise;
+    # folders written before evaluation.json recorded it are not checked
+    calibrated = (previous.get("model") or {}).get("uncertainty")
+    if model and calibrated is not None and calibrated != model.get("uncertainty"):
+        raise ValueError(f"{out} holds trials of {model['model_dir']} with another σ_l "
+                         f"calibration ({calibrated}) than now ({model.get('uncertainty')}); "
+                         f"evaluate into a new folder")
 
 
 def write_json(path, value) -> Path:
