@@ -5,11 +5,9 @@
 # k_sigma·σ_l is under the paper's 5 cm (rps.uncertainty), inside 5 cm at the estimate's
 # closest approach, or after stall_time s inside 5 cm without progress (rps.stop); it slows
 # above slow_sigma and holds above hold_sigma or on a non-finite σ_l. The model's σ_l is
-# calibrated by contact type on its own validation pushes (`drake-push calibrate --by-type`,
-# models/README.md: uncertainty.sigma_scale_by_type 0.8924 where the CTE reads a point, 0.6027
-# where it reads a line); the three σ settings are the measured rule's 1.0, 0.05 m and 0.15 m on
-# the uncalibrated σ, carried over with the line's factor (k / 0.6027, thresholds × 0.6027), so
-# a line's stop margin in metres is the one measured and a point's is 1.48 times it.
+# calibrated (uncertainty.sigma_scale 0.7501, `drake-push calibrate` on paper-val); the three
+# σ settings are the measured rule's 1.0, 0.05 m and 0.15 m on the uncalibrated σ, carried over
+# (k / 0.7501, thresholds × 0.7501), so the stop margin in metres is the one measured.
 # Measured on paper-nt: 90.3 % delivered by the true contact point, 100 % by the paper's
 # verdict, push time 1.08 times the skin's; on paper-tt 86.1 % and 95.8 % (docs/index.md,
 # "Delivering the object"). lidar_delivery delivers more (94.4 / 93.1 %) in more time.
@@ -23,6 +21,6 @@ rps:
     stall_time: 10.0
   uncertainty:
     enabled: true
-    k_sigma: 1.6591058
-    slow_sigma: 0.0301367
-    hold_sigma: 0.0904102
+    k_sigma: 1.3332110
+    slow_sigma: 0.0375034
+    hold_sigma: 0.1125103

@@ -72,10 +72,11 @@ def test_evaluate_refuses_a_folder_of_the_same_networks_calibrated_otherwise(tmp
     from drake_push.experiments.evaluate import _model_files, evaluated_config
 
     shipped = _model_files(evaluated_config("lidar_sigma")[0])
-    assert shipped["uncertainty"]["sigma_scale_by_type"]  # what the record holds
+    assert shipped["uncertainty"]["sigma_scale"] == pytest.approx(0.7501, abs=1e-4)
     out = tmp_path / "sigma-nt"
     out.mkdir()
-    other = {**shipped, "uncertainty": {**shipped["uncertainty"], "sigma_scale_by_type": {}}}
+    other = {**shipped, "uncertainty": {**shipped["uncertainty"],
+                                        "sigma_scale_by_type": {"point": 0.89, "line": 0.6}}}
     (out / "evaluation.json").write_text(json.dumps({"condition": "LiDAR σ-stop NT",
                                                      "model": other}))
     with pytest.raises(ValueError, match="with another σ_l calibration"):

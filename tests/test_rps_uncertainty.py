@@ -269,12 +269,10 @@ def test_the_sigma_system_ships_a_model_with_sigma_and_every_rule_on():
     assert config.rps.stop == StopRule(closest_approach=True, stall_time=10.0)
     system = build_system(config, [2.0, 0.0])   # the station accepts it: the model has σ_l
     assert system.cpm.has_uncertainty
-    # σ_l is calibrated by a factor s per estimated contact type; the rule measured on the
-    # uncalibrated σ (k 1, slow above 5 cm, hold above 15 cm) is carried over with the line's s,
-    # so a line's margins in metres are unchanged (a point's σ has the larger factor)
-    factors = system.cpm.model.sigma_scale_by_type
-    assert factors == pytest.approx({"point": 0.8924, "line": 0.6027}, abs=1e-4)
-    scale = factors["line"]
+    # σ_l is calibrated by a factor s; the rule measured on the uncalibrated σ (k 1, slow above
+    # 5 cm, hold above 15 cm) is carried over, so its margins in metres are unchanged
+    scale = system.cpm.model.sigma_scale
+    assert scale == pytest.approx(0.7501, abs=1e-4)
     rule = config.rps.uncertainty
     assert rule.enabled
     assert (rule.k_sigma * scale, rule.slow_sigma / scale, rule.hold_sigma / scale) == \
