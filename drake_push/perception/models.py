@@ -349,9 +349,8 @@ def _network_outputs(model: CpmModel, scaled: np.ndarray, batch_size: int):
 
 
 def sigma_scales(contact_type, scale: float, by_type: dict) -> np.ndarray:
-    """The σ factor of each window (N,) from its estimated contact type (N,) (a ContactType
-    value): the factor of `by_type` ({"point"|"line": factor}) for that type where it has
-    one, else `scale` (`CpmModel.sigma_scale` and `.sigma_scale_by_type`)."""
+    """The σ factor of each window (N,) from its estimated ContactType (N,): its type's factor
+    in `by_type` ({"point"|"line": factor}) where it has one, else `scale`."""
     kind = np.rint(np.asarray(contact_type, dtype=np.float64))
     factors = np.full(kind.shape, float(scale))
     for name, factor in by_type.items():
