@@ -5,7 +5,8 @@
 
 writes the model with `uncertainty.sigma_scale` (with --by-type also `sigma_scale_by_type`)
 fitted (`drake_push.perception.recalibration`) and its reliability figure calibration.png to OUT
-(which may be the model folder itself), and prints the 1σ / 2σ coverage before, after and cross-fitted by trial parity.
+(which may be the model folder itself), and prints the 1σ / 2σ coverage before, after and
+cross-fitted by trial parity.
 """
 
 import argparse

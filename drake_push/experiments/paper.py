@@ -31,7 +31,7 @@ and which stays outside the ROI (|y| < 0.30 m), so a longer trial would only rep
 Near validation targets (not published): 8 points on the ring of radius 1.25 m at 22.5° + k·45°
 (rounded to the mm), between the TT grid's near targets (1 m and 1.41 m away) and none of its or
 the NT ring's: paper-val's targets are all 3–4.2 m away, and the controller's settings that
-matter near the target (docs/index.md, "Delivering the object") are tuned on these instead,
+matter near the target (docs/index.md, "Realigning near the target") are tuned on these,
 never on paper-tt or paper-nt. No CPM is trained or validated on them.
 
 NT targets (not published): 12 points on the ring of radius 2.5 m at 30° steps from +x (rounded to
