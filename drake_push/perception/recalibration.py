@@ -12,7 +12,8 @@ l̂, the type and the CTE are untouched.
 With `by_type` it also fits a factor for each contact type the CTE estimates, on the windows
 it reads as that type (`CpmModel.sigma_scale_by_type`): the errors of a point and of a line
 estimate differ in shape as well as in size (a line's are heavier-tailed), so that one factor
-leaves one type over-confident and the other too wide (models/README.md, "Calibrating σ_l").
+leaves one type over-confident and the other too wide (models/README.md, "In the loop of
+validation pushes, and a factor per contact type").
 
 So that the validation figure of the calibrated σ is not judged on the windows it was fitted
 on, the fit is also made on the validation trials of even index and judged on the odd ones,
@@ -22,7 +23,8 @@ and the other way round ("cross_fit"); the shipped factor is the one fitted on a
         --out models/cpm_dagger_sigma
 
 A system whose stop rule uses σ (`rps.uncertainty`) keeps its behaviour across a
-recalibration when its σ thresholds are multiplied by s and k_sigma divided by it.
+recalibration when its σ thresholds are multiplied by s and k_sigma divided by it; with
+factors by type no one k_sigma and thresholds do that for both types.
 """
 
 import copy
