@@ -54,15 +54,20 @@ TT_TARGETS = tuple((float(x), float(y)) for x in range(-2, 3) for y in range(-2,
 """The paper's 24 training/test targets: {-2, ..., 2}² m without the origin."""
 VAL_TARGETS = ((3.0, 3.0), (3.0, -3.0), (-3.0, 3.0), (-3.0, -3.0), (0.0, 3.0), (0.0, -3.0))
 """The paper's 6 validation targets (m)."""
+
+
+def ring_targets(radius: float, angles_deg) -> tuple:
+    """Targets (m) on the circle of `radius` (m) round the start at `angles_deg` (° from +x),
+    rounded to the mm (+ 0.0 turns -0.0 into 0.0)."""
+    return tuple((round(radius * math.cos(math.radians(a)), 3) + 0.0,
+                  round(radius * math.sin(math.radians(a)), 3) + 0.0) for a in angles_deg)
+
+
 NT_RADIUS = 2.5
-NT_TARGETS = tuple((round(NT_RADIUS * math.cos(math.radians(a)), 3) + 0.0,
-                    round(NT_RADIUS * math.sin(math.radians(a)), 3) + 0.0)
-                   for a in range(0, 360, 30))
+NT_TARGETS = ring_targets(NT_RADIUS, range(0, 360, 30))
 """12 new targets (m): the ring of radius 2.5 m at 30° steps from +x (our choice)."""
 NEAR_VAL_RADIUS = 1.25
-NEAR_VAL_TARGETS = tuple((round(NEAR_VAL_RADIUS * math.cos(math.radians(a)), 3) + 0.0,
-                          round(NEAR_VAL_RADIUS * math.sin(math.radians(a)), 3) + 0.0)
-                         for a in (22.5 + 45 * k for k in range(8)))
+NEAR_VAL_TARGETS = ring_targets(NEAR_VAL_RADIUS, (22.5 + 45 * k for k in range(8)))
 """8 near validation targets (m): the ring of radius 1.25 m at 22.5° + k·45° (our choice)."""
 TARGET_SETS = {"tt": TT_TARGETS, "val": VAL_TARGETS, "nt": NT_TARGETS,
                "near-val": NEAR_VAL_TARGETS}
@@ -173,9 +178,8 @@ def preset_specs(name: str, system: str | None = None, objects_dir=None) -> list
     if name == "paper-train":
         return (grid_specs(system, PAPER_OBJECTS, PAPER_FRICTIONS, TT_TARGETS)
                 + no_contact_specs(system))
-    targets = {"paper-val": VAL_TARGETS, "paper-tt": TT_TARGETS, "paper-nt": NT_TARGETS,
-               "paper-near-val": NEAR_VAL_TARGETS}[name]
-    return grid_specs(system, PAPER_OBJECTS, PAPER_FRICTIONS, targets)
+    return grid_specs(system, PAPER_OBJECTS, PAPER_FRICTIONS,
+                      TARGET_SETS[name.removeprefix("paper-")])
 
 
 
