@@ -228,6 +228,15 @@ def test_same_condition_and_model_is_still_an_error(campaigns, tmp_path):
     names = {e.condition for e in load_evaluations(
         [campaigns[("paper-tt", "lidar_paper")], twin])}
     assert len(names) == 2 and all(n.startswith("LiDAR TT (lidar_paper ") for n in names)
+    # the same files with another σ_l calibration (evaluation.json's model.uncertainty)
+    info = json.loads((twin / "evaluation.json").read_text())
+    for scale, folder in ((0.75, twin), (0.6, tmp_path / "recalibrated")):
+        if folder != twin:
+            add(TrialStore(folder), "box", "mu1", (1.0, 0.0))
+        info["model"]["uncertainty"] = {"method": "heteroscedastic", "sigma_scale": scale}
+        (folder / "evaluation.json").write_text(json.dumps(info))
+    names = {e.condition for e in load_evaluations([twin, tmp_path / "recalibrated"])}
+    assert len(names) == 2 and all(n.startswith("LiDAR TT (lidar_paper ") for n in names)
 
 
 def test_grouped_report_through_the_cli(campaigns, tmp_path):

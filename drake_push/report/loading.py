@@ -161,12 +161,16 @@ class Evaluation:
 
     @property
     def model_digest(self) -> str:
-        """8 hex digits of the model files' sha256 (evaluation.json), "" without them."""
+        """8 hex digits of the model files' sha256 (evaluation.json), and of the σ_l
+        calibration where the record has it (the same networks calibrated otherwise by
+        `drake-push calibrate` are another model); "" without digests."""
         model = self.info.get("model") or {}
         digests = model.get("sha256") if isinstance(model, dict) else None
         if not digests:
             return ""
-        return hashlib.sha256(json.dumps(digests, sort_keys=True).encode()).hexdigest()[:8]
+        keyed = {"sha256": digests, "uncertainty": model["uncertainty"]} \
+            if "uncertainty" in model else digests  # the digest of older records unchanged
+        return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:8]
 
 
 GROUP_BY = ("none", "campaign", "sensor", "model")
