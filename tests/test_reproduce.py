@@ -66,17 +66,27 @@ def test_evaluate_refuses_a_folder_of_another_model(tmp_path):
     assert not (out / "trials").exists()  # refused before running anything
 
 
+def test_evaluate_refuses_an_override_that_makes_the_system_invalid(tmp_path):
+    """A value that fails the system's validation (here a point's hold threshold under its
+    slow one) is one error naming the field before the campaign starts, not 72 trial errors."""
+    out = tmp_path / "bad-override"
+    with pytest.raises(ValueError, match=r"rps.uncertainty.point.hold_sigma \(0.01\) must "
+                                         r"exceed slow_sigma"):
+        evaluate("lidar_sigma", "paper-nt", out, progress=False,
+                 overrides=[("rps.uncertainty.point.hold_sigma", 0.01)])
+    assert not out.exists()
+
+
 def test_evaluate_refuses_a_folder_of_the_same_networks_calibrated_otherwise(tmp_path):
     """`drake-push calibrate` keeps the network files (their digests) and changes σ_l, so the
     calibration recorded in evaluation.json is compared too."""
     from drake_push.experiments.evaluate import _model_files, evaluated_config
 
     shipped = _model_files(evaluated_config("lidar_sigma")[0])
-    assert shipped["uncertainty"]["sigma_scale"] == pytest.approx(0.7501, abs=1e-4)
+    assert shipped["uncertainty"]["sigma_scale_by_type"]  # what the record holds
     out = tmp_path / "sigma-nt"
     out.mkdir()
-    other = {**shipped, "uncertainty": {**shipped["uncertainty"],
-                                        "sigma_scale_by_type": {"point": 0.89, "line": 0.6}}}
+    other = {**shipped, "uncertainty": {**shipped["uncertainty"], "sigma_scale_by_type": {}}}
     (out / "evaluation.json").write_text(json.dumps({"condition": "LiDAR σ-stop NT",
                                                      "model": other}))
     with pytest.raises(ValueError, match="with another σ_l calibration"):

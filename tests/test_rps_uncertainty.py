@@ -10,6 +10,7 @@ import torch  # noqa: E402  (conftest imports pydrake first)
 
 from drake_push.control.rps import ReactivePushingController, RpsMode, RpsParams, rps_twist
 from drake_push.control.uncertainty import (
+    SigmaThresholds,
     StopRule,
     next_progress,
     UncertaintyAwareParams,
@@ -195,6 +196,39 @@ def test_a_large_sigma_slows_the_push_and_an_out_of_range_one_holds_it():
         assert mode == RpsMode.NORMAL and not twist.any()
 
 
+BY_TYPE = dataclasses.replace(ON, point=SigmaThresholds(k_sigma=0.5, slow_sigma=0.06,
+                                                        hold_sigma=0.20))
+
+
+def test_the_sigma_settings_by_estimated_contact_type_by_hand():
+    """`point` applies only while the estimate says point (type 1); a line keeps the others."""
+    assert BY_TYPE.for_type(ContactType.POINT) is BY_TYPE.point
+    assert BY_TYPE.for_type(ContactType.LINE) is BY_TYPE and ON.for_type(ContactType.POINT) is ON
+    # 3.9 cm out with σ_l = 2 cm: 0.039 + 0.5·0.02 < 0.05 stops a point, + 1.0·0.02 not a line
+    assert should_stop(0.039, np.inf, 0.05, StopRule(), 0.02, BY_TYPE, contact_type=1)
+    assert not should_stop(0.039, np.inf, 0.05, StopRule(), 0.02, BY_TYPE, contact_type=2)
+    # σ_l = 0.15 m holds a line (above 0.10) and only slows a point (0.06 / 0.15)
+    assert speed_scale(0.15, BY_TYPE.for_type(2)) == 0.0
+    assert speed_scale(0.15, BY_TYPE.for_type(1)) == pytest.approx(0.4)
+    with pytest.raises(ValueError, match=r"rps.uncertainty.point.hold_sigma \(0.05\) must "
+                                         r"exceed slow_sigma"):
+        dataclasses.replace(BY_TYPE, point=SigmaThresholds(slow_sigma=0.06, hold_sigma=0.05)
+                            ).validate()
+    with pytest.raises(ValueError, match="rps.uncertainty.point.k_sigma must be a number >= 0"):
+        dataclasses.replace(BY_TYPE, point=SigmaThresholds(k_sigma=-1.0)).validate()
+
+
+def test_the_controller_slows_a_point_and_holds_a_line_on_the_same_sigma():
+    law = rps_twist([0, 0, 0], 0.05, [3.0, 1.0], RpsMode.NORMAL, RpsParams())
+    twist, _ = _controller([1, 0.05], [0, 0, 0], [3.0, 1.0], sigma=0.15, uncertainty=BY_TYPE)
+    np.testing.assert_allclose(twist, 0.4 * law, rtol=1e-12)   # a point: 0.06 / 0.15
+    twist, mode = _controller([2, 0.05], [0, 0, 0], [3.0, 1.0], sigma=0.15, uncertainty=BY_TYPE)
+    assert mode == RpsMode.NORMAL and not twist.any()          # a line: above hold_sigma
+    # 4 cm from the target with σ_l = 1.5 cm: 0.04 + 0.5·0.015 < 0.05 stops a point only
+    assert _controller([1, 0.0], [0, 0, 0], [0.34, 0.0], 0.015, BY_TYPE)[1] == RpsMode.STOP
+    assert _controller([2, 0.0], [0, 0, 0], [0.34, 0.0], 0.015, BY_TYPE)[1] == RpsMode.NORMAL
+
+
 def test_without_contact_sigma_does_not_matter():
     for sigma in (0.0, 0.5, math.nan):
         twist, mode = _controller([0, 0.0], [0, 0, 0], [3.0, 1.0], sigma=sigma)
@@ -269,14 +303,17 @@ def test_the_sigma_system_ships_a_model_with_sigma_and_every_rule_on():
     assert config.rps.stop == StopRule(closest_approach=True, stall_time=10.0)
     system = build_system(config, [2.0, 0.0])   # the station accepts it: the model has σ_l
     assert system.cpm.has_uncertainty
-    # σ_l is calibrated by a factor s; the rule measured on the uncalibrated σ (k 1, slow above
-    # 5 cm, hold above 15 cm) is carried over, so its margins in metres are unchanged
-    scale = system.cpm.model.sigma_scale
-    assert scale == pytest.approx(0.7501, abs=1e-4)
+    # σ_l is calibrated by a factor f per estimated contact type; the rule measured on the
+    # uncalibrated σ (k 1, slow above 5 cm, hold above 15 cm) is carried over by each type's f,
+    # so its margins in metres, and the pushes, are those of the rule as measured
+    factors = system.cpm.model.sigma_scale_by_type
+    assert factors == pytest.approx({"point": 0.8924, "line": 0.6027}, abs=1e-4)
     rule = config.rps.uncertainty
     assert rule.enabled
-    assert (rule.k_sigma * scale, rule.slow_sigma / scale, rule.hold_sigma / scale) == \
-        pytest.approx((1.0, 0.05, 0.15), rel=1e-5)
+    for kind, name in ((ContactType.LINE, "line"), (ContactType.POINT, "point")):
+        f, settings = factors[name], rule.for_type(kind)
+        assert (settings.k_sigma * f, settings.slow_sigma / f, settings.hold_sigma / f) == \
+            pytest.approx((1.0, 0.05, 0.15), rel=1e-5)
     # the same CTE as cpm_dagger (trained on the same windows): only the CLE differs
     dagger = build_system(load_system_config("lidar_delivery"), [2.0, 0.0])
     for a, b in zip(system.cpm.model.cte.state_dict().values(),

@@ -376,7 +376,7 @@ class ReactivePushingController(LeafSystem):
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p, stop=stop)
             twist = _law(d, dist, theta, contact_l, mode, p)
             if self._sigma_input is not None:
-                twist = twist * speed_scale(sigma, p.uncertainty)
+                twist = twist * speed_scale(sigma, p.uncertainty.for_type(contact_type))
             discrete_state.set_value(self._closest_index, [min(closest, dist)])
         else:
             mode = next_mode(mode, contact_type, contact_l, dist, had_contact, p)

@@ -24,6 +24,10 @@ be unsure of, and the RPS approaches or creeps as always):
 - **hold**: above `hold_sigma` (out of the range seen in training) or with a non-finite σ_l the
   twist is zero until σ_l comes back: the robot never drives on an estimate its CPM disowns.
 
+Each setting can differ while the estimate says the contact is a point (`rps.uncertainty.point`):
+a σ_l calibrated by a factor per contact type is scaled differently by type, so a rule measured
+on one σ_l carries over to each type with that type's factor.
+
 All three are plain functions here; `ReactivePushingController` applies them when
 `RpsParams.uncertainty.enabled`, reading σ_l from its `contact_sigma` input.
 """
@@ -83,12 +87,13 @@ def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
     """Whether the RPS stops at this update: ‖d̂‖ = `dist` (m), `closest` the smallest ‖d̂‖
     of the earlier updates in contact (m; inf before any), σ_l = `sigma` (m) used only with an
     enabled `uncertainty`, `stalled_for` the time (s) since ‖d̂‖ last fell by `rise`
-    (`next_progress`), `contact_type` the estimated ContactType (which margin applies). Never
-    stops on a non-finite σ_l nor on one above hold_sigma."""
+    (`next_progress`), `contact_type` the estimated ContactType (which margin and σ settings
+    apply). Never stops on a non-finite σ_l nor on one above hold_sigma."""
     use_sigma = uncertainty is not None and uncertainty.enabled
-    if use_sigma and speed_scale(sigma, uncertainty) == 0.0:
+    thresholds = uncertainty.for_type(contact_type) if use_sigma else None
+    if use_sigma and speed_scale(sigma, thresholds) == 0.0:
         return False
-    sigma_margin = stop_distance(0.0, sigma, uncertainty) if use_sigma else 0.0
+    sigma_margin = stop_distance(0.0, sigma, thresholds) if use_sigma else 0.0
     effective = dist + rule.margin_for(contact_type) + sigma_margin
     if effective < d_succ:
         return True
@@ -99,11 +104,9 @@ def should_stop(dist: float, closest: float, d_succ: float, rule: StopRule,
 
 
 @dataclass
-class UncertaintyAwareParams:
-    """Parameters of the uncertainty-aware RPS (`rps.uncertainty.*` in a system YAML)."""
+class SigmaThresholds:
+    """The σ_l settings of the uncertainty-aware rules for one estimated contact type."""
 
-    enabled: bool = False
-    """Act on σ_l (needs a CPM with uncertainty; off in the paper-protocol systems)."""
     k_sigma: float = 1.0
     """Stop when ‖d̂‖ + k_sigma·σ_l < d_succ (dimensionless; 0 gives the paper's stop)."""
     slow_sigma: float = 0.03
@@ -111,17 +114,42 @@ class UncertaintyAwareParams:
     hold_sigma: float = 0.10
     """σ_l (m) above which the robot holds still (zero twist) until σ_l falls back."""
 
-    def validate(self) -> None:
-        check_bool("rps.uncertainty.enabled", self.enabled)
-        check_non_negative("rps.uncertainty.k_sigma", self.k_sigma)
-        check_positive("rps.uncertainty.slow_sigma", self.slow_sigma)
-        check_positive("rps.uncertainty.hold_sigma", self.hold_sigma)
+    def validate(self, prefix: str = "rps.uncertainty") -> None:
+        check_non_negative(f"{prefix}.k_sigma", self.k_sigma)
+        check_positive(f"{prefix}.slow_sigma", self.slow_sigma)
+        check_positive(f"{prefix}.hold_sigma", self.hold_sigma)
         check(self.hold_sigma > self.slow_sigma,
-              f"rps.uncertainty.hold_sigma ({self.hold_sigma}) must exceed slow_sigma "
+              f"{prefix}.hold_sigma ({self.hold_sigma}) must exceed slow_sigma "
               f"({self.slow_sigma})")
 
 
-def stop_distance(dist: float, sigma: float, params: UncertaintyAwareParams) -> float:
+@dataclass
+class UncertaintyAwareParams(SigmaThresholds):
+    """Parameters of the uncertainty-aware RPS (`rps.uncertainty.*` in a system YAML): its own
+    k_sigma, slow_sigma and hold_sigma apply to every estimated contact type, or to all but a
+    point where `point` is set."""
+
+    enabled: bool = False
+    """Act on σ_l (needs a CPM with uncertainty; off in the paper-protocol systems)."""
+    point: Optional[SigmaThresholds] = None
+    """The settings while the estimated contact type is a point (None: the ones above). A CPM
+    whose σ_l is calibrated by a factor per type (`drake-push calibrate --by-type`) needs them:
+    a rule measured on one σ_l is carried over to each type by that type's factor."""
+
+    def validate(self) -> None:
+        check_bool("rps.uncertainty.enabled", self.enabled)
+        SigmaThresholds.validate(self)
+        if self.point is not None:
+            self.point.validate("rps.uncertainty.point")
+
+    def for_type(self, contact_type: int) -> SigmaThresholds:
+        """The settings for an estimated contact of `contact_type` (ContactType value)."""
+        if self.point is not None and int(round(contact_type)) == ContactType.POINT:
+            return self.point
+        return self
+
+
+def stop_distance(dist: float, sigma: float, params: SigmaThresholds) -> float:
     """The distance (m) the stop rule compares with d_succ: ‖d̂‖ + k·σ_l (infinite for a
     non-finite σ_l: never stop on it)."""
     if not math.isfinite(sigma):
@@ -129,7 +157,7 @@ def stop_distance(dist: float, sigma: float, params: UncertaintyAwareParams) -> 
     return dist + params.k_sigma * sigma
 
 
-def speed_scale(sigma: float, params: UncertaintyAwareParams) -> float:
+def speed_scale(sigma: float, params: SigmaThresholds) -> float:
     """Factor (0–1) on the twist for σ_l (m): 1 up to slow_sigma, slow_sigma/σ_l up to
     hold_sigma, 0 beyond it or for a non-finite σ_l."""
     if not math.isfinite(sigma) or sigma > params.hold_sigma:

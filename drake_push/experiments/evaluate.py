@@ -118,7 +118,9 @@ def evaluated_config(system: str, model_dir=None, overrides=()):
             raise ValueError(f"system {system!r} is driven by the skin and has no CPM; "
                              f"--model applies to the lidar and rgbd systems")
         overrides.append(("cpm.model_dir", str(Path(model_dir).resolve())))
-    return apply_overrides(config, overrides), overrides
+    config = apply_overrides(config, overrides)
+    config.validate()   # a bad override value is one error here, not an error in every trial
+    return config, overrides
 
 
 def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,

@@ -24,7 +24,8 @@ and the other way round ("cross_fit"); the shipped factor is the one fitted on a
 
 A system whose stop rule uses σ (`rps.uncertainty`) keeps its behaviour across a
 recalibration when its σ thresholds are multiplied by s and k_sigma divided by it; with
-factors by type no one k_sigma and thresholds do that for both types.
+factors by type, each type's settings by its own factor (a point's in `rps.uncertainty.point`,
+as `systems/lidar_sigma.yaml` does).
 """
 
 import copy
