@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from drake_push.control.uncertainty import StopRule
-from drake_push.experiments.campaign import run_campaign
+from drake_push.experiments.campaign import check_specs, run_campaign
 from drake_push.experiments.paper import (
     PRESETS,
     campaign_target_set,
@@ -118,9 +118,7 @@ def evaluated_config(system: str, model_dir=None, overrides=()):
             raise ValueError(f"system {system!r} is driven by the skin and has no CPM; "
                              f"--model applies to the lidar and rgbd systems")
         overrides.append(("cpm.model_dir", str(Path(model_dir).resolve())))
-    config = apply_overrides(config, overrides)
-    config.validate()   # a bad override value is one error here, not an error in every trial
-    return config, overrides
+    return apply_overrides(config, overrides), overrides
 
 
 def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
@@ -139,6 +137,7 @@ def evaluate(system: str, campaign: str, out, model_dir=None, executor=None,
     specs = with_overrides(preset_specs(campaign, system, objects_dir=Path(out) / "objects")
                            if specs is None else specs,
                            overrides)
+    check_specs(specs)   # a bad override value is one error here, not an error in every trial
     start = time.perf_counter()
     report = run_campaign(specs, out, executor, progress=progress, retry_errors=retry_errors)
     wall = time.perf_counter() - start

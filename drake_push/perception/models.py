@@ -375,13 +375,12 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     windows, single = _checked_windows(model, windows)
     scaled = scale_windows(windows, model.input_scaler)
     logits, means, variances = _network_outputs(model, scaled, batch_size)
-    if model.uncertainty == "none":
-        l_scaled = means[0]
-        contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
+    plain = model.uncertainty == "none"
+    l_scaled, variance = (means[0], None) if plain else mixture_moments(means, variances)
+    contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
+    if plain:
         sigma = np.full(len(l_scaled), np.nan)
-    else:
-        l_scaled, variance = mixture_moments(means, variances)
-        contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
+    else:   # the factor of each window's estimated type
         scale = model.l_scaler.scale[0] * sigma_scales(contact[:, 0], model.sigma_scale,
                                                        model.sigma_scale_by_type)
         with np.errstate(over="ignore", invalid="ignore"):
