@@ -12,9 +12,9 @@ returns to the bit:
 Every comparison takes its calls in turn, one call at a time (`interleaved_ms`, median of
 `--frames` calls each), so that a change of the machine's load hits all alike: the returns
 from the same renders; whole frames (renders + returns + the state's PointCloud) of b524a13,
-the current code, and the current code with `vertical_pitch_deg` 0.75 (opt-in; the default is
-0.5); one render from the first camera's pose at other image sizes (how the cost grows with the
-pixel count); the issue's render leads (one camera for the whole ROI, coarser image rows)
+the current code, the current code with `vertical_pitch_deg` 0.75 (opt-in; the default is
+0.5) and with `backend: raycast` (no renders: each beam cast in closed form); one render
+from the first camera's pose at other image sizes (how the cost grows with the pixel count); the issue's render leads (one camera for the whole ROI, coarser image rows)
 against the default renders. Each image size renders in a Context (renderer) of its own. Last,
 Diagrams (the plant plus a Lidar of each kind and its LidarDescriptor, as bench_sensors.py
 builds them) are run in turn: the wall time per simulated 0.1 s over the plant's alone is the
@@ -174,7 +174,8 @@ def own_renderer(keep: list):
 
 def diagram_rows(frames: int, rounds: int) -> None:
     """Marginal wall time per simulated 0.1 s of the plant + a Lidar over the plant alone, for
-    the b524a13 Lidar, the current one and the current one with 0.75 deg rows, taken in turn
+    the b524a13 Lidar, the current one, the current one with 0.75 deg rows and with
+    `backend: raycast` (whose world has no renderer), taken in turn
     (median of `rounds` runs of `frames` frames each, after 0.3 s of warm-up); and of the plant
     with the renderer but no sensor (SceneGraph updates the renderer's poses at every plant
     step, whether anything renders or not)."""
@@ -190,6 +191,8 @@ def diagram_rows(frames: int, rounds: int) -> None:
     diagrams["current"] = build(lidar=True, rgbd=False)[0]
     diagrams["current, vertical_pitch_deg 0.75"] = build(
         lidar=True, rgbd=False, lidar_config=LidarConfig(vertical_pitch_deg=0.75))[0]
+    diagrams["current, backend raycast"] = build(
+        lidar=True, rgbd=False, lidar_config=LidarConfig(backend="raycast"))[0]
     walls = {name: [] for name in diagrams}
     for _ in range(rounds):
         for name, diagram in diagrams.items():
@@ -296,11 +299,16 @@ def main() -> None:
                                       lidar_config=LidarConfig(vertical_pitch_deg=0.75))
     coarse = coarse.lidar
     coarse_qo = query_object_of(coarse, coarse_diagram)
+    cast_diagram, _, cast = build(lidar=True, rgbd=False,
+                                  lidar_config=LidarConfig(backend="raycast"))
+    cast = cast.lidar
+    cast_qo = query_object_of(cast, cast_diagram)
     state = Value(PointCloud(0))
     ms = interleaved_ms({
         "b524a13": lambda: b524a13_frame(old_lidar, old_qo, rng, state),
         "current": lambda: current_frame(lidar, query_object, rng, state),
-        "coarse": lambda: current_frame(coarse, coarse_qo, rng, state)}, args.frames)
+        "coarse": lambda: current_frame(coarse, coarse_qo, rng, state),
+        "raycast": lambda: current_frame(cast, cast_qo, rng, state)}, args.frames)
     old = ms["b524a13"]
     print("whole frame (renders + returns + the state's PointCloud), in turn:")
     print(f"  b524a13                                  {old:7.3f} ms")
@@ -308,6 +316,8 @@ def main() -> None:
           f"{ms['current'] / old:5.2f}x b524a13")
     print(f"  current, vertical_pitch_deg 0.75 (opt-in) {ms['coarse']:7.3f} ms  "
           f"{ms['coarse'] / old:5.2f}x b524a13")
+    print(f"  current, backend raycast (no renders)    {ms['raycast']:7.3f} ms  "
+          f"{ms['raycast'] / old:5.2f}x b524a13, {ms['raycast'] / ms['current']:5.2f}x current")
     camera, X_PC = lidar._depth_cameras[0], lidar._X_PC[0]
     calls = {"the frame's renders": lambda: lidar.render_depths(query_object)}
     for width, height in ((16, 16), (155, 171), (310, 342), (620, 342)):

@@ -38,6 +38,9 @@ def test_one_line_summary(capsys):
     (["--friction", "mu7"], "unknown friction set 'mu7'"),
     (["--system", "nope"], "unknown system 'nope'"),
     (["--max-time", "-1"], "expected a positive number"),
+    (["--system", "lidar", "--override", "sensors.lidar.backend=optix"],
+     "lidar.backend must be one of ('render', 'raycast'), got 'optix'"),
+    (["--override", "rps.no_such_field=1"], "rps.no_such_field"),
 ])
 def test_bad_input_gives_one_clear_error(arguments, message):
     process = subprocess.run([sys.executable, "-m", "drake_push.cli", "run", *arguments],

@@ -1,6 +1,6 @@
 """Tests of drake_push.sensing.lidar: the OS0-32 emulated from depth renders.
 
-References are closed-form: analytic ray casts (`rendering.raycast`) of the same beams against
+References are closed-form: analytic ray casts (`raycast.raycast`) of the same beams against
 the scene's boxes, cylinders and floor. Default ROI: x (0.30, 0.62), y (-0.30, 0.30); an empty
 column reads 0.31, the paper box face at x = 0.45 reads 0.45 - 0.31 = 0.14.
 """
@@ -37,13 +37,12 @@ from drake_push.sensing.lidar import (
     beam_spacing_on_plane,
 )
 from drake_push.sensing.lidar_beams import beam_directions, lidar_points, sample_ranges
+from drake_push.sensing.raycast import raycast, scene_primitives
 from drake_push.sensing.rendering import (
     RENDER_PIXEL_OFFSET,
     pixel_intrinsics,
     points_in_boxes,
-    raycast,
     robot_boxes,
-    scene_primitives,
 )
 from drake_push.sim.world import ObjectPlacement, WorldConfig, add_world
 
@@ -103,6 +102,7 @@ def test_beam_table_is_the_os0_32_uniform_model():
     ("mount", SensorMount(xyz=[0.0, 0.0]), "lidar.mount.xyz"),
     ("seed", -1, "lidar.seed"),
     ("vertical_pitch_deg", 0.0, "lidar.vertical_pitch_deg"),
+    ("backend", "optix", "lidar.backend"),
 ])
 def test_config_validate_names_the_field(field, value, message):
     with pytest.raises(ValueError, match=message.replace(".", r"\.")):

@@ -30,6 +30,22 @@ def test_full_plan_is_the_paper_s_campaigns():
     assert [c for c, _, _ in EVALUATED] == list(plan.eval_specs)
 
 
+def test_reproduce_overrides_reach_every_trial_and_are_checked_first(tmp_path):
+    """`reproduce --override`: appended last to every spec of every step (so it wins over the
+    collection's own LiDAR settings); a bad value is refused before any folder is written."""
+    override = ("sensors.lidar.backend", "raycast")
+    plan = make_plan(quick=False, overrides=[override])
+    specs = [*plan.train_specs, *plan.val_specs, *(s for v in plan.eval_specs.values() for s in v)]
+    assert len(specs) == 156 + 36 + 144 + 72 + 72
+    assert all(spec.overrides[-1] == override for spec in specs)
+    plain = make_plan(quick=False)
+    assert [s.overrides for s in plain.train_specs] == [s.overrides[:-1] for s in plan.train_specs]
+    with pytest.raises(ValueError, match=r"lidar\.backend must be one of"):
+        reproduce(tmp_path / "r", quick=True, progress=False,
+                  overrides=[("sensors.lidar.backend", "optix")])
+    assert not (tmp_path / "r").exists()
+
+
 def test_evaluate_refuses_a_model_for_the_skin_and_an_unknown_campaign(tmp_path):
     with pytest.raises(ValueError, match="driven by the skin and has no CPM"):
         evaluate("tactile", "paper-tt", tmp_path / "e", model_dir=tmp_path)

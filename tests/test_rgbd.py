@@ -1,6 +1,6 @@
 """Tests of drake_push.sensing.rgbd: the D435i camera, its intrinsics, noise and renders.
 
-Closed-form references: analytic ray casts (`rendering.raycast`) through every pixel of the
+Closed-form references: analytic ray casts (`raycast.raycast`) through every pixel of the
 camera against the scene's boxes, cylinders and floor.
 """
 
@@ -14,15 +14,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_push.sensing.lidar import SensorMount
+from drake_push.sensing.raycast import raycast, scene_primitives
 from drake_push.sensing.rendering import (
     RayBoxIntervals,
     label_mask,
     merge_intervals,
     object_labels,
     points_in_boxes,
-    raycast,
     robot_boxes,
-    scene_primitives,
 )
 from drake_push.sensing.rgbd import (
     RgbdCameraConfig,

@@ -1,6 +1,6 @@
 """Tests of drake_push.sensing.segmentation: label and depth segmenters.
 
-Synthetic frames are ray-cast in closed form (`rendering.raycast`) through the default D435i
+Synthetic frames are ray-cast in closed form (`raycast.raycast`) through the default D435i
 pixels, so the true object mask is known exactly; the push test renders a short simulated push
 and scores the label-free DepthSegmenter against the simulator's label image.
 """
@@ -15,13 +15,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_push.sensing.descriptor import DescriptorConfig
 from drake_push.sensing.lidar import LidarConfig
+from drake_push.sensing.raycast import Primitive, raycast, scene_primitives
 from drake_push.sensing.rendering import (
-    Primitive,
     label_mask,
     object_labels,
-    raycast,
     robot_boxes,
-    scene_primitives,
 )
 from drake_push.sensing.rgbd import RgbdCameraConfig, add_rgbd_camera, noisy_depth
 from drake_push.sensing.segmentation import (

@@ -18,6 +18,7 @@ from drake_push.experiments.paper import PRESETS
 from drake_push.experiments.reproduce import reproduce
 from drake_push.report.loading import GROUP_BY
 from drake_push.report.markdown import write_report
+from drake_push.station.overrides import parse_override
 
 
 def register(subparsers) -> None:
@@ -58,6 +59,9 @@ def register(subparsers) -> None:
     reproduce_parser.add_argument("--executor", choices=EXECUTORS, default="process")
     reproduce_parser.add_argument("--workers", type=positive_int, default=None)
     reproduce_parser.add_argument("--no-progress", action="store_true")
+    reproduce_parser.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
+                                  help="set a SystemConfig field in every trial of every step, "
+                                       "e.g. sensors.lidar.backend=raycast (repeatable)")
     reproduce_parser.set_defaults(func=cmd_reproduce)
 
 
@@ -80,6 +84,7 @@ def cmd_report(args) -> int:
 
 def cmd_reproduce(args) -> int:
     log = reproduce(args.out, args.quick, args.executor, args.workers,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress,
+                    overrides=[parse_override(text) for text in args.override])
     print(f"reproduced in {log['total_s']:.0f} s: {args.out / 'report' / 'report.md'}")
     return 0

@@ -16,6 +16,7 @@ from drake_push.replay import add_trial_markers
 from drake_push.sim.objects import OBJECTS
 from drake_push.sim.world import FRICTION_SETS
 from drake_push.station.config import available_systems, load_system_config
+from drake_push.station.overrides import apply_overrides, parse_override
 
 
 def _add_trial_arguments(parser, defaults: dict,
@@ -41,10 +42,16 @@ def _add_trial_arguments(parser, defaults: dict,
     parser.add_argument("--plot", type=Path, default=None,
                         help="write a PNG of the paths, the contact and the target")
     parser.add_argument("--progress", action="store_true", help="show a progress bar")
+    parser.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
+                        help="set a SystemConfig field, e.g. sensors.lidar.backend=raycast "
+                             "(repeatable)")
 
 
 def _run_one(args, system_name: str):
     config = configure(load_system_config(system_name), args.object, args.friction)
+    if args.override:
+        config = apply_overrides(config, [parse_override(text) for text in args.override])
+        config.validate()
     if args.max_time is not None:
         config.trial.max_time = args.max_time
     meshcat = None

@@ -13,7 +13,9 @@ step skipped when its output is there:
 The contact-sensor row is the 144 TT pushes of the collection itself (the `tactile_record`
 system is the tactile RPS with the sensors recorded beside it), so it is not simulated twice.
 `--quick` runs the same steps on a small subset (the box, μ1, a few near targets, 60 s trials,
-5 training epochs) in a few minutes; the tests run it.
+5 training epochs) in a few minutes; the tests run it. `--override PATH=VALUE` sets a
+SystemConfig field in every trial of every step (e.g. `sensors.lidar.backend=raycast`: the whole
+pipeline with the cast LiDAR); without it the paper's pipeline runs exactly as shipped.
 """
 
 import dataclasses
@@ -24,12 +26,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from drake_push.experiments.campaign import run_campaign
+from drake_push.experiments.campaign import check_specs, run_campaign
 from drake_push.experiments.dataset import build_dataset
 from drake_push.experiments.evaluate import evaluate, machine_info, write_condition, write_json
 from drake_push.experiments.executors import make_executor
 from drake_push.experiments.paper import CONTACT_SENSOR, preset_specs
-from drake_push.experiments.spec import grid_specs
+from drake_push.experiments.spec import grid_specs, with_overrides
 from drake_push.report.markdown import write_report
 
 EVALUATED = (("LiDAR TT", "lidar", "paper-tt"), ("LiDAR NT", "lidar", "paper-nt"),
@@ -80,8 +82,9 @@ def training_collection_specs(specs) -> list:
             for spec, extra in zip(specs, varied)]
 
 
-def make_plan(quick: bool = False) -> ReproducePlan:
-    """The full paper pipeline, or the --quick subset of it."""
+def make_plan(quick: bool = False, overrides=()) -> ReproducePlan:
+    """The full paper pipeline, or the --quick subset of it; `overrides` ((dotted.path, value)
+    pairs) are appended to every trial's, so they win over the plan's own."""
     def specs(campaign, system=None):
         if not quick:
             return preset_specs(campaign, system)
@@ -90,26 +93,33 @@ def make_plan(quick: bool = False) -> ReproducePlan:
                           overrides=(("trial.max_time", QUICK_MAX_TIME),))
 
     return ReproducePlan(
-        train_specs=training_collection_specs(specs("paper-train")),
-        val_specs=specs("paper-val"),
-        eval_specs={condition: specs(campaign, system)
+        train_specs=with_overrides(training_collection_specs(specs("paper-train")), overrides),
+        val_specs=with_overrides(specs("paper-val"), overrides),
+        eval_specs={condition: with_overrides(specs(campaign, system), overrides)
                     for condition, system, campaign in EVALUATED},
         epochs=QUICK_EPOCHS if quick else 200, quick=quick)
 
 
 def reproduce(out, quick: bool = False, executor_name: str = "process",
-              workers: int | None = None, progress: bool = True) -> dict:
-    """Runs (or resumes) the whole pipeline into the folder `out`; returns reproduce.json's
-    content (per-step wall times in s)."""
+              workers: int | None = None, progress: bool = True, overrides=()) -> dict:
+    """Runs (or resumes) the whole pipeline into the folder `out`, `overrides` in every trial
+    (checked before anything runs: a bad one is a ValueError naming the trial); returns
+    reproduce.json's content (per-step wall times in s)."""
     # lazy: training imports torch (≈ 1 s); the other commands of the CLI import this module
     from drake_push.perception.training import TrainingConfig, train_from_dataset
 
+    overrides = tuple(overrides)
+    plan = make_plan(quick, overrides)
+    if overrides:
+        check_specs([*plan.train_specs, *plan.val_specs,
+                     *(s for specs in plan.eval_specs.values() for s in specs)])
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    plan = make_plan(quick)
     log_path = out / "reproduce.json"
     log = {"command": shlex.join(["drake-push", *sys.argv[1:]]), "quick": quick,
            "machine": machine_info(), "steps": {}}
+    if overrides:
+        log["overrides"] = [[path, value] for path, value in overrides]
     if log_path.is_file():
         try:
             log["steps"] = json.loads(log_path.read_text()).get("steps", {})

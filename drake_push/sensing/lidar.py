@@ -1,9 +1,12 @@
-"""The Ouster OS0-32 spinning LiDAR, emulated with depth renders.
+"""The Ouster OS0-32 spinning LiDAR, emulated with depth renders or closed-form ray casts.
 
-Drake has no ray casting (drake#15260), so each 10 Hz frame renders one or more pinhole depth
-images from the LiDAR's origin and samples them along the real beam directions through a lookup
-computed once: beam b falls at the continuous pixel (u_b, v_b) of camera c(b), and its range is
-depth(u_b, v_b) / cos(angle between the beam and c's optical axis).
+Drake has no ray casting (drake#15260), so by default (`backend: render`) each 10 Hz frame
+renders one or more pinhole depth images from the LiDAR's origin and samples them along the
+real beam directions through a lookup computed once: beam b falls at the continuous pixel
+(u_b, v_b) of camera c(b), and its range is depth(u_b, v_b) / cos(angle between the beam and
+c's optical axis). `backend: raycast` instead casts every beam in closed form against the
+floor, the robot and the object at the frame's poses (`drake_push.sensing.raycast`): no
+renderer, the exact range along the beam, for scenes of boxes, cylinders and convex meshes.
 
 Only the beams that pass through `coverage` (the paper's ROI by default) are emulated, and the
 cameras are fitted to exactly those beams: the beams are split by azimuth into as few sectors as
@@ -51,6 +54,7 @@ from drake_push.sensing.lidar_beams import (
     fit_cameras,
     sample_beam_ranges,
 )
+from drake_push.sensing.raycast import SceneCaster
 from drake_push.sensing.rendering import (
     RENDERER_NAME,
     RayBoxIntervals,
@@ -70,6 +74,7 @@ OS0_32_ELEVATIONS_DEG = (
 
 SENSOR_MOUNT_FRAME = "sensor_mount"
 DROPOUT_MODES = ("hold", "empty")
+BACKENDS = ("render", "raycast")
 
 
 @dataclass
@@ -164,6 +169,11 @@ class LidarConfig:
     """Drop returns from the robot's own geometry."""
     self_filter_margin: float = 0.005
     """Growth of the robot's boxes for the self-filter (m)."""
+    backend: str = "render"
+    """How a frame's ranges are found: "render" (depth renders sampled along the beams, as
+    the shipped CPMs were trained) or "raycast" (each beam cast in closed form at the frame's
+    poses; no renderer; boxes, cylinders and convex meshes only, else an error at build;
+    0.34x a frame's time; docs/index.md "The LiDAR by ray casting" for what it changes)."""
 
     def validate(self) -> "LidarConfig":
         for name in ("period", "offset", "min_range", "max_range", "range_noise",
@@ -205,6 +215,8 @@ class LidarConfig:
                f"lidar.interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
         check(isinstance(self.self_filter, bool),
                f"lidar.self_filter must be true or false, got {self.self_filter!r}")
+        check(self.backend in BACKENDS,
+               f"lidar.backend must be one of {BACKENDS}, got {self.backend!r}")
         check(self.self_filter_margin >= 0,
                f"lidar.self_filter_margin must be >= 0 m, got {self.self_filter_margin}")
         return self
@@ -241,17 +253,19 @@ class Lidar(LeafSystem):
         - point_cloud
 
     Input ports:
-      query_object: the SceneGraph's QueryObject (renders the depth images).
+      query_object: the SceneGraph's QueryObject (renders the depth images, or poses the
+        geometry that the beams are cast against).
     Output ports (state, updated at the frame rate):
       point_cloud: Drake PointCloud of the frame's returns, xyz in the base frame R (m).
 
     `parent_frame_id` is the geometry frame of the robot's `sensor_mount` body and `X_RM` its
-    pose in R (constant: the mount is welded to `base_link`).
+    pose in R (constant: the mount is welded to `base_link`). `world` is the scene that
+    `backend: raycast` casts against (required for it, unused by "render").
     """
 
     def __init__(self, parent_frame_id: FrameId, X_RM: RigidTransform,
                  config: LidarConfig = LidarConfig(), renderer_name: str = RENDERER_NAME,
-                 self_filter_boxes: np.ndarray | None = None):
+                 self_filter_boxes: np.ndarray | None = None, world: World | None = None):
         super().__init__()
         config.validate()
         self._config = config
@@ -291,6 +305,13 @@ class Lidar(LeafSystem):
             self._own_pixel = RayBoxIntervals.build(lookup.origin, lookup.pixel_dir,
                                                     self._self_filter_boxes)
 
+        self._caster = None
+        if config.backend == "raycast":
+            check(world is not None, "lidar.backend 'raycast' needs the world to cast against "
+                  "(Lidar(..., world=world), as add_lidar passes it)")
+            self._caster = SceneCaster(world, self.lookup.origin, self.lookup.beam_dir)
+            self._along_beam = np.ones(self.lookup.size, dtype=bool)
+
         self._query_object_input = self.DeclareAbstractInputPort(
             "query_object", Value(QueryObject()))
         self._cloud_state = self.DeclareAbstractState(Value(PointCloud(0)))
@@ -318,13 +339,17 @@ class Lidar(LeafSystem):
              ) -> np.ndarray:
         """(N, 3) returns in R (m) of one frame; noise drawn from `rng` (none if None).
 
-        The same returns as `lidar_points(*sample_ranges(...), ...)` with the robot's boxes,
-        with the self-filter done on precomputed distances along each ray."""
+        With renders, the same returns as `lidar_points(*sample_ranges(...), ...)` with the
+        robot's boxes, with the self-filter done on precomputed distances along each ray; cast,
+        the same self-filter, noise and range limits on the cast ranges."""
         cfg, lookup = self._config, self.lookup
-        depths = self.render_depths(query_object)
-        flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
-            [d.ravel() for d in depths])
-        ranges, smooth = sample_beam_ranges(flat, lookup, cfg.interpolation)
+        if self._caster is not None:  # every return along its beam
+            ranges, smooth = self._caster.ranges(query_object), self._along_beam
+        else:
+            depths = self.render_depths(query_object)
+            flat = depths[0].ravel() if len(depths) == 1 else np.concatenate(
+                [d.ravel() for d in depths])
+            ranges, smooth = sample_beam_ranges(flat, lookup, cfg.interpolation)
         keep = np.isfinite(ranges)
         for own, use in ((self._own_beam, smooth), (self._own_pixel, ~smooth)):
             if own is not None and own.index.size:
@@ -334,7 +359,7 @@ class Lidar(LeafSystem):
             # The draws of rng.normal(0, sigma, N), which computes 0 + sigma * z.
             noise = rng.standard_normal(ranges.shape)
             noise *= cfg.range_noise
-            ranges += noise  # a new array of sample_beam_ranges
+            ranges += noise  # a new array of either backend
         with np.errstate(invalid="ignore"):
             keep &= ranges >= cfg.min_range
             keep &= ranges <= cfg.max_range
@@ -361,13 +386,14 @@ class Lidar(LeafSystem):
 
 def add_lidar(builder: DiagramBuilder, world: World, config: LidarConfig = LidarConfig(),
               renderer_name: str = RENDERER_NAME, name: str = "lidar") -> Lidar:
-    """Adds the renderer (if missing) and a Lidar on the robot's `sensor_mount`, wired to the
-    world's SceneGraph."""
-    add_renderer(world, renderer_name)
+    """Adds the renderer (if missing; not for `backend: raycast`) and a Lidar on the robot's
+    `sensor_mount`, wired to the world's SceneGraph."""
+    if config.backend == "render":
+        add_renderer(world, renderer_name)
     plant = world.plant
     mount = plant.GetBodyByName(SENSOR_MOUNT_FRAME, world.base)
     lidar = builder.AddNamedSystem(name, Lidar(
         plant.GetBodyFrameIdOrThrow(mount.index()), base_frame_pose(world, SENSOR_MOUNT_FRAME),
-        config, renderer_name, robot_boxes(world, config.self_filter_margin)))
+        config, renderer_name, robot_boxes(world, config.self_filter_margin), world))
     builder.Connect(world.scene_graph.get_query_output_port(), lidar.get_query_object_input_port())
     return lidar

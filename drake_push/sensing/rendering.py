@@ -6,8 +6,8 @@ RenderLabel(body index) (MultibodyPlant.RegisterVisualGeometry); `add_renderer` 
 pushed object and the robot have such geometry, and adds what the plant lacks: the floor
 is a collision-only half space in `drake_push.sim.world`, so a perception-only floor is added
 here (label = the world body's index, 0). RenderEngineVtk uses EGL on Linux, so no display is
-needed. `scene_primitives` and `raycast` ray-cast the same scene in closed form (boxes,
-cylinders, the floor): the reference the rendered sensors are tested against.
+needed. `drake_push.sensing.raycast` casts rays through the same scene in closed form: the
+reference the rendered sensors are tested against, and the LiDAR's `backend: raycast`.
 
 Frames: base frame R (`base_link`), floor at z = -TOP_PLATE_HEIGHT in R, z = 0 in the world.
 
@@ -69,7 +69,7 @@ def add_renderer(world: World, name: str = RENDERER_NAME, add_floor: bool = True
     if not object_labels(world):
         raise ValueError(f"object model {world.object_path} has no visual geometry with the "
                          "perception role; the cameras cannot see it")
-    if next(_perception_geometries(world, world.base), None) is None:
+    if next(perception_geometries(world, world.base), None) is None:
         raise ValueError("the robot model has no visual geometry with the perception role")
     return name
 
@@ -88,7 +88,8 @@ def _add_floor(scene_graph: SceneGraph) -> None:
     scene_graph.AssignRole(source_id, geometry_id, props)
 
 
-def _perception_geometries(world: World, model_instance):
+def perception_geometries(world: World, model_instance):
+    """(body, GeometryId) of each perception-role geometry of a model instance's bodies."""
     plant = world.plant
     inspector = world.scene_graph.model_inspector()
     for body_index in plant.GetBodyIndices(model_instance):
@@ -104,7 +105,7 @@ def object_labels(world: World) -> tuple[int, ...]:
     """Render-label values (int) of the pushed object's perception geometry, sorted."""
     inspector = world.scene_graph.model_inspector()
     labels = set()
-    for _, geometry_id in _perception_geometries(world, world.object):
+    for _, geometry_id in perception_geometries(world, world.object):
         props = inspector.GetPerceptionProperties(geometry_id)
         label = props.GetPropertyOrDefault("label", "id", RenderLabel.kDontCare)
         value = int(label)
@@ -153,7 +154,7 @@ def robot_boxes(world: World, margin: float = 0.0) -> np.ndarray:
     inspector = world.scene_graph.model_inspector()
     boxes = []
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
-    for body, geometry_id in _perception_geometries(world, world.base):
+    for body, geometry_id in perception_geometries(world, world.base):
         X_RB = plant.CalcRelativeTransform(context, base_frame, body.body_frame())
         X_RG = X_RB.multiply(inspector.GetPoseInFrame(geometry_id))
         corners = X_RG.multiply((signs * shape_half_extents(inspector.GetShape(geometry_id))).T).T
@@ -243,91 +244,3 @@ class RayBoxIntervals:
         """(P,) bool: for the rays `index`, whether the distances t (P,) lie in a box."""
         t = t[:, None]
         return ((t >= self.lo) & (t <= self.hi)).any(axis=1)
-
-
-# ---------------------------------------------------------------------------------------------
-# Analytic ray casting: the reference that the depth renders are checked against.
-
-@dataclass
-class Primitive:
-    """A shape posed in R for `raycast`: kind "box" (half extents a), "cylinder" (radius
-    a[0], half length a[2], axis z) or "halfspace" (boundary z = 0, outward normal +z), in the
-    frame X_RG (4 x 4); `label` is its render label."""
-
-    kind: str
-    X_RG: np.ndarray
-    a: np.ndarray
-    label: int
-
-
-def scene_primitives(world: World) -> list[Primitive]:
-    """The perception geometry of the world at its default state (the base at the world origin,
-    the object at its initial pose) as `Primitive`s in R, plus the floor. Only boxes, cylinders
-    and half spaces are supported; other shapes raise ValueError."""
-    from pydrake.geometry import Box, Cylinder
-
-    plant = world.plant
-    context = plant.CreateDefaultContext()
-    X_WR = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("base_link", world.base))
-    X_RW = X_WR.inverse()
-    inspector = world.scene_graph.model_inspector()
-    primitives = [Primitive("halfspace", X_RW.GetAsMatrix4(), np.zeros(3), 0)]
-    for model in (world.base, world.object):
-        for body, geometry_id in _perception_geometries(world, model):
-            X_RG = X_RW.multiply(plant.EvalBodyPoseInWorld(context, body)).multiply(
-                inspector.GetPoseInFrame(geometry_id))
-            shape = inspector.GetShape(geometry_id)
-            label = int(inspector.GetPerceptionProperties(geometry_id).GetPropertyOrDefault(
-                "label", "id", RenderLabel.kDontCare))
-            if isinstance(shape, Box):
-                kind = "box"
-            elif isinstance(shape, Cylinder):
-                kind = "cylinder"
-            else:
-                raise ValueError(f"scene_primitives cannot ray-cast a {type(shape).__name__}")
-            primitives.append(Primitive(kind, X_RG.GetAsMatrix4(), shape_half_extents(shape),
-                                        label))
-    return primitives
-
-
-def raycast(origin, dirs: np.ndarray, primitives: list[Primitive]
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """(t (N,), hit (N,)) of the rays origin + t · dirs (N, 3) in R: the nearest positive
-    distance to any primitive (inf if none) and the index of that primitive (-1 if none)."""
-    origin = np.asarray(origin, dtype=float)
-    dirs = np.asarray(dirs, dtype=float)
-    best = np.full(len(dirs), np.inf)
-    hit = np.full(len(dirs), -1)
-    for index, prim in enumerate(primitives):
-        R, p = prim.X_RG[:3, :3], prim.X_RG[:3, 3]
-        o = R.T @ (origin - p)
-        d = dirs @ R
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if prim.kind == "halfspace":
-                t = np.where((o[2] > 0) & (d[:, 2] < 0), -o[2] / d[:, 2], np.inf)
-            elif prim.kind == "box":
-                t1, t2 = (-prim.a - o) / d, (prim.a - o) / d
-                near = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2)).max(axis=1)
-                far = np.where(np.isnan(t1), np.inf, np.maximum(t1, t2)).min(axis=1)
-                t = np.where((far >= near) & (near > 0), near, np.inf)
-            else:
-                r, h = prim.a[0], prim.a[2]
-                qa = d[:, 0] ** 2 + d[:, 1] ** 2
-                qb = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
-                qc = o[0] ** 2 + o[1] ** 2 - r * r
-                disc = qb * qb - 4 * qa * qc
-                t_side = (-qb - np.sqrt(np.maximum(disc, 0))) / (2 * qa)
-                z_side = o[2] + t_side * d[:, 2]
-                t_side = np.where((disc >= 0) & (qa > 0) & (t_side > 0) & (np.abs(z_side) <= h),
-                                  t_side, np.inf)
-                t_caps = np.full(len(d), np.inf)
-                for cap in (-h, h):
-                    tc = (cap - o[2]) / d[:, 2]
-                    x, y = o[0] + tc * d[:, 0], o[1] + tc * d[:, 1]
-                    ok = (tc > 0) & (x * x + y * y <= r * r)
-                    t_caps = np.where(ok, np.minimum(t_caps, tc), t_caps)
-                t = np.minimum(t_side, t_caps)
-        t = np.where(np.isnan(t), np.inf, t)
-        closer = t < best
-        best[closer], hit[closer] = t[closer], index
-    return best, hit

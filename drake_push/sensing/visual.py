@@ -3,7 +3,8 @@
     sensors = add_visual_sensors(builder, world, VisualSensorsConfig())
     builder.Connect(sensors.lidar_descriptor, cpm.get_descriptor_input_port())
 
-adds a headless RenderEngineVtk (and a rendered floor) to the world's SceneGraph, the OS0-32
+adds a headless RenderEngineVtk (and a rendered floor) to the world's SceneGraph (unless no
+sensor renders: the LiDAR alone with `lidar.backend: raycast`), the OS0-32
 `Lidar` and its `LidarDescriptor`, and the D435i `RgbdCamera` and its `RgbdDescriptor`, all on
 the robot's `sensor_mount` and all at 10 Hz. The plant must already be finalized (`add_world`
 does that) and the Diagram not yet built.
@@ -94,7 +95,9 @@ class VisualSensors:
     """(S,) x in R of the RGB-D edge proximity vectors' ends (m), before the norm."""
     rgbd_mask: OutputPort | None
     """(H, W) bool mask of the segmented object."""
-    renderer_name: str
+    renderer_name: str | None
+    """The RenderEngineVtk the sensors render with; None when none renders (the LiDAR alone,
+    with `backend: raycast`)."""
 
 
 def add_visual_sensors(builder: DiagramBuilder, world: World,
@@ -102,10 +105,11 @@ def add_visual_sensors(builder: DiagramBuilder, world: World,
     """Adds the renderer, the LiDAR, the RGB-D camera and their descriptor Systems for `world`
     (whose plant is finalized) to `builder`; see the module docstring."""
     config.validate()
-    renderer = add_renderer(world, RENDERER_NAME)
+    renders = config.rgbd_enabled or (config.lidar_enabled and config.lidar.backend == "render")
+    renderer = add_renderer(world, RENDERER_NAME) if renders else None
     lidar = rgbd = lidar_desc = rgbd_desc = None
     if config.lidar_enabled:
-        lidar = add_lidar(builder, world, config.lidar, renderer)
+        lidar = add_lidar(builder, world, config.lidar, renderer or RENDERER_NAME)
         lidar_desc = builder.AddNamedSystem("lidar_descriptor", LidarDescriptor(
             config.descriptor, config.lidar.period,
             config.lidar.offset + config.processing_delay))
