@@ -4,9 +4,10 @@ For each paper object (friction set mu1) the system `--system` (default `lidar`:
 descriptor -> CPM -> RPS, the skin logged) pushes towards (2, 2) for `--sim-time` seconds, once
 with `lidar.backend: render` (the depth renders, the default) and once with `raycast` (each beam
 cast in closed form; no renderer), in turn, `--repeats` times; the median wall time of each is
-kept, so machine noise hits both alike. Prints both real-time factors, their ratio, and whether
-the two pushes ended within 1 cm of each other (they are not the same pushes: the returns differ
-by the renders' sampling, millimetres). Goal (issue 17): LiDAR loop RTF >= 20.
+kept, so machine noise hits both alike. Prints both real-time factors, their ratio, and how far
+apart the object ends in the two pushes (they are not the same pushes: the returns differ by the
+renders' sampling, millimetres, and the CPM's estimate can then take another course). Goal
+(issue 17): LiDAR loop RTF >= 20.
 
     python benchmarks/bench_lidar_loop.py [--sim-time 30] [--repeats 3] [--system lidar]
 """

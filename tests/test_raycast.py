@@ -96,20 +96,23 @@ def test_cylinder_and_floor_by_hand():
     np.testing.assert_array_equal(hit, [1, 0, -1])
 
 
-@pytest.mark.parametrize("rpy", [(0, 0, 0), (0.3, -0.2, 0.9)])
-def test_a_convex_mesh_box_casts_like_the_box(tmp_path, rpy):
-    """The hull planes of a box mesh give the box primitive's distances on every ray."""
+@pytest.mark.parametrize("rpy, centre", [((0, 0, 0), (0, 0, 0)), ((0.3, -0.2, 0.9), (0, 0, 0)),
+                                         ((0.3, -0.2, 0.9), (0.5, -0.4, 0.3))])
+def test_a_convex_mesh_box_casts_like_the_box(tmp_path, rpy, centre):
+    """The hull planes of a box mesh give the box primitive's distances on every ray, also for
+    a mesh whose vertices lie off its frame's origin (the rays skipped outside its bounding
+    sphere must not include any that hit it)."""
     half = np.array([0.3, 0.2, 0.4])
-    path = write_obj(tmp_path / "box.obj", [(np.zeros(3), half)])
+    path = write_obj(tmp_path / "box.obj", [(np.asarray(centre, float), half)])
     X = RigidTransform(RollPitchYaw(*rpy), [0.5, -0.2, 0.6])
     convex = primitive_of_shape(Convex(path), X)
     assert convex.kind == "convex" and len(convex.planes) >= 6
     np.testing.assert_allclose(np.linalg.norm(convex.planes[:, :3], axis=1), 1.0)
-    box = Primitive("box", X.GetAsMatrix4(), half, 0)
+    box = Primitive("box", X.multiply(RigidTransform(centre)).GetAsMatrix4(), half, 0)
     origin, dirs = random_rays(4000, seed=1)
     t_convex, _ = raycast(origin, dirs, [convex])
     t_box, _ = raycast(origin, dirs, [box])
-    assert np.isfinite(t_box).sum() > 300
+    assert np.isfinite(t_box).sum() > 150
     np.testing.assert_array_equal(np.isfinite(t_convex), np.isfinite(t_box))
     np.testing.assert_allclose(t_convex[np.isfinite(t_box)], t_box[np.isfinite(t_box)],
                                atol=1e-9)

@@ -34,7 +34,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 
 from drake_push.sensing.rendering import perception_geometries
-from drake_push.sim.world import World, shape_half_extents
+from drake_push.sim.world import World, hull_vertices, shape_half_extents
 
 CONVEX_VOLUME_TOLERANCE = 1e-6
 """A Mesh is cast against its convex hull when its volume is within this fraction of the
@@ -45,8 +45,9 @@ hull's (it is convex)."""
 class Primitive:
     """A shape posed in R for `raycast`: kind "box" (half extents a), "cylinder" (radius
     a[0], half length a[2], axis z), "halfspace" (boundary z = 0, outward normal +z) or
-    "convex" (the solid n · x <= c of the rows [n, c] of `planes`, (K, 4) in G; a its
-    bounding half extents), in the frame X_RG (4 x 4); `label` is its render label."""
+    "convex" (the solid n · x <= c of the rows [n, c] of `planes`, (K, 4) in G; a the half
+    extents of a box centred on G's origin that holds it), in the frame X_RG (4 x 4); `label` is
+    its render label. Every kind but the half space lies within |a| of G's origin."""
 
     kind: str
     X_RG: np.ndarray
@@ -55,10 +56,10 @@ class Primitive:
     planes: np.ndarray | None = None
 
 
-def hull_planes(shape) -> np.ndarray:
-    """(K, 4) rows [n, c], n the outward unit normal of a face of the shape's convex hull and
-    c = n · (a vertex of the face), in the shape's frame (m)."""
-    hull = shape.GetConvexHull()
+def hull_planes(hull) -> np.ndarray:
+    """(K, 4) rows [n, c], n the outward unit normal of a face of a convex hull (a Drake
+    PolygonSurfaceMesh, `shape.GetConvexHull()`) and c = n · (a vertex of the face), in the
+    shape's frame (m)."""
     planes = []
     for face in range(hull.num_elements()):
         n = np.asarray(hull.face_normal(face), dtype=float)
@@ -67,9 +68,8 @@ def hull_planes(shape) -> np.ndarray:
     return np.array(planes)
 
 
-def _hull_volume(planes: np.ndarray, shape) -> float:
+def _hull_volume(planes: np.ndarray, hull) -> float:
     """Volume of the convex hull (the divergence theorem over its faces: Σ c · area / 3)."""
-    hull = shape.GetConvexHull()
     return sum(planes[face, 3] * hull.area(face) for face in range(hull.num_elements())) / 3.0
 
 
@@ -97,15 +97,16 @@ def primitive_of_shape(shape, X_RG: RigidTransform, label: int = 0, name: str = 
     if isinstance(shape, Cylinder):
         return Primitive("cylinder", X, shape_half_extents(shape), label)
     if isinstance(shape, (Convex, Mesh)):
-        planes = hull_planes(shape)
+        hull = shape.GetConvexHull()
+        planes = hull_planes(hull)
         if isinstance(shape, Mesh):
-            hull, volume = _hull_volume(planes, shape), _mesh_volume(shape)
-            if abs(hull - volume) > CONVEX_VOLUME_TOLERANCE * hull:
+            hull_volume, volume = _hull_volume(planes, hull), _mesh_volume(shape)
+            if abs(hull_volume - volume) > CONVEX_VOLUME_TOLERANCE * hull_volume:
                 raise ValueError(f"geometry {name!r}: its Mesh is not convex (volume "
-                                 f"{volume:.6g} m^3, its convex hull's {hull:.6g} m^3), which "
-                                 f"closed-form ray casting cannot cast; use lidar.backend "
+                                 f"{volume:.6g} m^3, its convex hull's {hull_volume:.6g} m^3), "
+                                 f"which closed-form ray casting cannot cast; use lidar.backend "
                                  f"'render'")
-        return Primitive("convex", X, shape_half_extents(shape), label, planes)
+        return Primitive("convex", X, np.abs(hull_vertices(shape)).max(axis=0), label, planes)
     raise ValueError(f"geometry {name!r}: closed-form ray casting cannot cast a "
                      f"{type(shape).__name__} (boxes, cylinders, half spaces and convex meshes "
                      f"only); use lidar.backend 'render'")
@@ -219,16 +220,13 @@ def raycast(origin, dirs: np.ndarray, primitives: list[Primitive]
     hit = np.full(len(dirs), -1)
     for index, prim in enumerate(primitives):
         rays = _candidates(prim, origin, dirs)
-        if rays is None:
-            t = _cast_one(prim, origin, dirs)
-            t[np.isnan(t)] = np.inf
-            closer = t < best
-            best[closer], hit[closer] = t[closer], index
-        elif rays.size:
-            t = _cast_one(prim, origin, dirs[rays])
-            t[np.isnan(t)] = np.inf
-            closer = t < best[rays]
-            best[rays[closer]], hit[rays[closer]] = t[closer], index
+        if rays is not None and not rays.size:
+            continue
+        t = _cast_one(prim, origin, dirs if rays is None else dirs[rays])
+        t[np.isnan(t)] = np.inf
+        closer = np.flatnonzero(t < (best if rays is None else best[rays]))
+        target = closer if rays is None else rays[closer]
+        best[target], hit[target] = t[closer], index
     return best, hit
 
 
@@ -247,14 +245,22 @@ class SceneCaster:
         self.dirs = np.asarray(dirs, dtype=float).reshape(-1, 3).copy()
         plant, inspector = world.plant, world.scene_graph.model_inspector()
         base_link = plant.GetBodyByName("base_link", world.base)
+        self.base_frame_id = plant.GetBodyFrameIdOrThrow(base_link.index())
+        self._object = []  # (GeometryId, Primitive posed at identity in G)
+        for _, geometry_id in perception_geometries(world, world.object):
+            self._object.append((geometry_id, primitive_of_shape(
+                inspector.GetShape(geometry_id), RigidTransform(),
+                _label(inspector, geometry_id), inspector.GetName(geometry_id))))
+        if not self._object:
+            raise ValueError(f"object model {world.object_path} has no visual geometry with "
+                             f"the perception role, so the ray caster could not see it")
         welded = set(plant.GetBodiesWeldedTo(base_link))
-        cast = set()
+        cast = {geometry_id for geometry_id, _ in self._object}
         for body, geometry_id in perception_geometries(world, world.base):
             if body not in welded:
                 raise ValueError(f"the ray caster needs a rigid robot: body {body.name()!r} "
                                  f"carries perception geometry but is not welded to base_link")
             cast.add(geometry_id)
-        cast |= {g for _, g in perception_geometries(world, world.object)}
         for geometry_id in inspector.GetAllGeometryIds(Role.kPerception):
             floor = isinstance(inspector.GetShape(geometry_id), HalfSpace) and \
                 inspector.GetFrameId(geometry_id) == inspector.world_frame_id()
@@ -264,16 +270,6 @@ class SceneCaster:
                                  f"has the perception role; use lidar.backend 'render'")
         self.robot_t = raycast(self.origin, self.dirs, model_primitives(world, (world.base,)))[0]
         """(N,) distance along each ray to the robot's own geometry (inf where it misses)."""
-        self.base_frame_id = world.plant.GetBodyFrameIdOrThrow(
-            world.plant.GetBodyByName("base_link", world.base).index())
-        self._object = []  # (GeometryId, Primitive posed at identity in G)
-        for _, geometry_id in perception_geometries(world, world.object):
-            self._object.append((geometry_id, primitive_of_shape(
-                inspector.GetShape(geometry_id), RigidTransform(),
-                _label(inspector, geometry_id), inspector.GetName(geometry_id))))
-        if not self._object:
-            raise ValueError(f"object model {world.object_path} has no visual geometry with "
-                             f"the perception role, so the ray caster could not see it")
 
     def primitives(self, query_object: QueryObject) -> list[Primitive]:
         """The floor and the object's geometries posed in R at the QueryObject's poses."""
