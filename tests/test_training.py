@@ -120,9 +120,11 @@ def test_training_converges_on_a_learnable_dataset(data):
 
 def test_training_is_bit_for_bit_deterministic_and_restores_torch(data):
     threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    fill = torch.utils.deterministic.fill_uninitialized_memory
     runs = [train_cpm(*data, _config(epochs=3, seed=seed)) for seed in (7, 7, 8)]
     assert torch.get_num_threads() == threads
     assert torch.are_deterministic_algorithms_enabled() == deterministic
+    assert torch.utils.deterministic.fill_uninitialized_memory == fill
     a, b, c = (r.model for r in runs)
     for net in ("cle", "cte"):
         sa, sb, sc = (getattr(m, net).state_dict() for m in (a, b, c))
@@ -131,6 +133,34 @@ def test_training_is_bit_for_bit_deterministic_and_restores_torch(data):
     assert runs[0].cle_history.val_loss == runs[1].cle_history.val_loss
     assert runs[0].cte_history.train_loss == runs[1].cte_history.train_loss
     assert runs[0].metrics == runs[1].metrics
+
+
+def test_training_without_the_nan_fill_fits_the_networks_fitted_with_it(data, monkeypatch):
+    """enter_torch turns off deterministic mode's NaN fill of new tensors (a quarter of an
+    epoch's time): were any kernel to read memory it had not written, the NaN would reach the
+    weights; the networks are bit for bit those of a run with the fill on."""
+    from drake_push.perception import training
+
+    seen = []
+    enter = training.enter_torch
+
+    def enter_and_record(config, fill):
+        saved = enter(config)
+        seen.append(torch.utils.deterministic.fill_uninitialized_memory)
+        torch.utils.deterministic.fill_uninitialized_memory = fill
+        return saved
+
+    results = []
+    for fill in (True, False):
+        monkeypatch.setattr(training, "enter_torch",
+                            lambda config, fill=fill: enter_and_record(config, fill))
+        results.append(train_cpm(*data, _config(epochs=3, num_threads=1)))
+    assert seen == [False, False]  # enter_torch's own setting
+    with_fill, without = (r.model for r in results)
+    for net in ("cle", "cte"):
+        a, b = getattr(with_fill, net).state_dict(), getattr(without, net).state_dict()
+        assert all(torch.isfinite(a[k]).all() and torch.equal(a[k], b[k]) for k in a)
+    assert results[0].cle_history.val_loss == results[1].cle_history.val_loss
 
 
 def test_the_cte_fitted_in_a_second_process_is_the_one_fitted_here(data):

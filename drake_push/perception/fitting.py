@@ -5,7 +5,10 @@ them).
 
 Runs are bit-for-bit reproducible for a seed and a thread count: batches are shuffled by
 `numpy.random.default_rng(seed)` and `torch.use_deterministic_algorithms(True)` is on while
-training (`enter_torch` / `exit_torch`, which restore the settings).
+training (`enter_torch` / `exit_torch`, which restore the settings). Deterministic mode's fill
+of every new tensor with NaN (`torch.utils.deterministic.fill_uninitialized_memory`, a debugging
+aid that took a quarter of an epoch) is off while training: the kernels write every element they
+return, so the networks are bit for bit the same (models/README.md, "Training cost").
 """
 
 import dataclasses
@@ -163,12 +166,16 @@ class TorchSettings:
 
     deterministic: bool
     threads: int
+    fill_uninitialized_memory: bool
 
 
 def enter_torch(config: TrainingConfig) -> TorchSettings:
-    """Deterministic algorithms on and `config.num_threads` threads; returns the old settings."""
-    saved = TorchSettings(torch.are_deterministic_algorithms_enabled(), torch.get_num_threads())
+    """Deterministic algorithms on, without their NaN fill of new tensors, and
+    `config.num_threads` threads; returns the old settings."""
+    saved = TorchSettings(torch.are_deterministic_algorithms_enabled(), torch.get_num_threads(),
+                          torch.utils.deterministic.fill_uninitialized_memory)
     torch.use_deterministic_algorithms(True)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     if config.num_threads:
         torch.set_num_threads(config.num_threads)
     return saved
@@ -176,6 +183,7 @@ def enter_torch(config: TrainingConfig) -> TorchSettings:
 
 def exit_torch(saved: TorchSettings) -> None:
     torch.use_deterministic_algorithms(saved.deterministic)
+    torch.utils.deterministic.fill_uninitialized_memory = saved.fill_uninitialized_memory
     torch.set_num_threads(saved.threads)
 
 
