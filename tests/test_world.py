@@ -74,12 +74,14 @@ def test_bad_placement_and_contact_approximation():
         config.validate()
 
 
-@pytest.mark.parametrize("name", ["mu1", "mu2"])
-def test_push_force_is_mu_m_g(name):
+@pytest.mark.parametrize("name, bumper", [("mu1", "compliant"), ("mu2", "compliant"),
+                                          ("mu1", "rigid"), ("mu2", "rigid")])
+def test_push_force_is_mu_m_g(name, bumper):
     """Pushing the 20 kg box face-on at constant speed, the bumper's normal force equals the
-    object–ground friction μ·m·g (quasi-static sliding)."""
+    object–ground friction μ·m·g (quasi-static sliding), whichever the bumper's compliance."""
     pair = FRICTION_SETS[name]
-    simulator, world, skin = constant_push(WorldConfig(object="box", friction=pair))
+    simulator, world, skin = constant_push(WorldConfig(object="box", friction=pair,
+                                                       bumper_compliance=bumper))
     simulator.AdvanceTo(2.0)
     context = skin.GetMyContextFromRoot(simulator.get_context())
     forces = []
@@ -90,6 +92,50 @@ def test_push_force_is_mu_m_g(name):
     assert world.object_mass == pytest.approx(20.0)
     assert np.mean(forces) == pytest.approx(expected, rel=0.05)
     assert np.max(np.abs(np.array(forces) - expected)) < 0.1 * expected
+
+
+def test_a_rigid_bumper_has_no_pressure_field_and_reads_the_same_line():
+    """With bumper_compliance 'rigid' the bumper–box contact surface has a pressure gradient on
+    the box's side only (a compliant body has one, a rigid body none), and the skin still reads
+    the box face-on as a line centred on the bumper (l = 0)."""
+    for bumper in ("compliant", "rigid"):
+        simulator, world, skin = constant_push(WorldConfig(object="box",
+                                                           bumper_compliance=bumper))
+        simulator.AdvanceTo(2.0)
+        contact = skin.get_contact_output_port().Eval(
+            skin.GetMyContextFromRoot(simulator.get_context()))
+        assert contact[0] == 2 and contact[1] == pytest.approx(0.0, abs=0.01)
+        plant_context = world.plant.GetMyContextFromRoot(simulator.get_context())
+        results = world.plant.get_contact_results_output_port().Eval(plant_context)
+        assert results.num_point_pair_contacts() == 0
+        surfaces = [results.hydroelastic_contact_info(i).contact_surface()
+                    for i in range(results.num_hydroelastic_contacts())]
+        (surface,) = [s for s in surfaces if {s.id_M(), s.id_N()} & world.bumper_geometries]
+        bumper_has_gradient = (surface.HasGradE_M() if surface.id_M() in world.bumper_geometries
+                               else surface.HasGradE_N())
+        object_has_gradient = (surface.HasGradE_N() if surface.id_M() in world.bumper_geometries
+                               else surface.HasGradE_M())
+        assert bumper_has_gradient == (bumper == "compliant")
+        assert object_has_gradient
+
+
+def test_bad_bumper_compliance(tmp_path):
+    with pytest.raises(ValueError, match=r"bumper_compliance must be one of \('compliant', "
+                                         r"'rigid'\), got 'soft'"):
+        WorldConfig(bumper_compliance="soft").validate()
+    model = tmp_path / "stone.sdf"
+    model.write_text("""<?xml version="1.0"?>
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu"><model name="stone"><link name="stone">
+  <inertial><mass>3</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia>
+  </inertial>
+  <collision name="c"><geometry><box><size>0.3 0.3 0.3</size></box></geometry>
+    <drake:proximity_properties><drake:rigid_hydroelastic/></drake:proximity_properties>
+  </collision></link></model></sdf>""")
+    WorldConfig(object=str(model)).validate()  # a rigid object against the compliant bumper
+    with pytest.raises(ValueError, match=r"bumper_compliance 'rigid' needs a compliant object, "
+                                         r"but .*stone.sdf declares rigid hydroelastic "
+                                         r"collision geometry \(links \['stone'\]\)"):
+        WorldConfig(object=str(model), bumper_compliance="rigid").validate()
 
 
 @pytest.mark.parametrize("yaw", [0.0, 45.0])

@@ -111,3 +111,17 @@ def check_model_file(path) -> None:
                         raise ValueError(f"{where} has a {_local(shape.tag)} with {name} "
                                          f"{' '.join(map(str, values))}; expected positive "
                                          "numbers (m)")
+
+
+def rigid_hydroelastic_links(path) -> list[str]:
+    """Names of the links of a URDF/SDFormat model with a collision declared
+    `drake:rigid_hydroelastic` (pydrake cannot read a geometry's compliance type back, so the
+    file says it); empty for a file that is not well-formed XML."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return []
+    return [link.get("name", "?") for link in root.iter() if _local(link.tag) == "link"
+            and any(_local(e.tag) == "rigid_hydroelastic" for e in link.iter())]

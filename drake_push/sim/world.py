@@ -43,8 +43,12 @@ from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_push.resources import data_dir
-from drake_push.sim.objects import check_model_file, resolve_object_model
-from drake_push.validation import check, check_finite
+from drake_push.sim.objects import (
+    check_model_file,
+    resolve_object_model,
+    rigid_hydroelastic_links,
+)
+from drake_push.validation import check, check_choice, check_finite
 
 BUMPER_FACE_X = 0.30
 """x of the bumper face in the base frame R (m); also the start of the paper's ROI."""
@@ -163,6 +167,10 @@ class ObjectPlacement:
                f"placement.lateral must be in [-1, 1] m, got {self.lateral}")
 
 
+BUMPER_COMPLIANCES = ("compliant", "rigid")
+"""`WorldConfig.bumper_compliance` values."""
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     return MultibodyPlantConfig(
         time_step=0.01,
@@ -184,6 +192,10 @@ class WorldConfig:
     """Velocity gain kd of the in-plant x/y actuators (N·s/m)."""
     base_damping_angular: float = 2.0e3
     """Velocity gain kd of the in-plant yaw actuator (N·m·s/rad)."""
+    bumper_compliance: str = "compliant"
+    """The bumper's hydroelastic model: 'compliant' (E = 5 MPa, `urdf/omni_base.urdf`) or
+    'rigid' (needs a compliant object, whose compliance alone shapes the contact surface: the
+    plant 0.70–0.86 times the time; docs/results/README.md, "A rigid bumper")."""
 
     def validate(self) -> None:
         check_finite("plant.time_step", self.plant.time_step)
@@ -213,7 +225,12 @@ class WorldConfig:
             value = getattr(self, name)
             check_finite(name, value)
             check(value > 0, f"{name} must be > 0, got {value}")
-        resolve_object_model(self.object)
+        check_choice("bumper_compliance", self.bumper_compliance, BUMPER_COMPLIANCES)
+        path = resolve_object_model(self.object)
+        rigid = rigid_hydroelastic_links(path) if self.bumper_compliance == "rigid" else []
+        check(not rigid, f"bumper_compliance 'rigid' needs a compliant object, but {path} "
+                         f"declares rigid hydroelastic collision geometry (links {rigid}): two "
+                         "rigid geometries have no contact surface for the skin")
 
 
 @dataclass
@@ -275,6 +292,16 @@ def _replace_friction(scene_graph: SceneGraph, source_id, geometry_id, mu: float
     scene_graph.AssignRole(source_id, geometry_id, props, RoleAssign.kReplace)
 
 
+def _make_rigid_hydroelastic(scene_graph: SceneGraph, source_id, geometry_id) -> None:
+    """Replaces a geometry's hydroelastic properties by rigid hydroelastic ones, keeping its
+    material (friction, dissipation)."""
+    props = ProximityProperties(scene_graph.model_inspector().GetProximityProperties(geometry_id))
+    for name in list(props.GetPropertiesInGroup("hydroelastic")):
+        props.RemoveProperty("hydroelastic", name)
+    AddRigidHydroelasticProperties(properties=props)
+    scene_graph.AssignRole(source_id, geometry_id, props, RoleAssign.kReplace)
+
+
 def _ensure_hydroelastic(scene_graph: SceneGraph, source_id, geometry_id) -> None:
     """Give a user object's geometry compliant hydroelastic properties if it has none, so no
     contact falls back to point contact."""
@@ -320,6 +347,9 @@ def add_world(builder: DiagramBuilder, config: WorldConfig) -> World:
                        for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
     bumper_geometries = frozenset(
         plant.GetCollisionGeometriesForBody(plant.GetBodyByName("bumper", base)))
+    if config.bumper_compliance == "rigid":
+        for geometry_id in bumper_geometries:
+            _make_rigid_hydroelastic(scene_graph, source_id, geometry_id)
     for geometry_id in base_geometries:
         _replace_friction(scene_graph, source_id, geometry_id, mu_bumper)
 
