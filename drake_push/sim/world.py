@@ -195,7 +195,7 @@ class WorldConfig:
     bumper_compliance: str = "compliant"
     """The bumper's hydroelastic model: 'compliant' (E = 5 MPa, `urdf/omni_base.urdf`) or
     'rigid' (needs a compliant object, whose compliance alone shapes the contact surface: the
-    plant 0.70–0.86 times the time; docs/results/README.md, "A rigid bumper")."""
+    plant 0.65–0.86 times the time; docs/results/README.md, "A rigid bumper")."""
 
     def validate(self) -> None:
         check_finite("plant.time_step", self.plant.time_step)
