@@ -136,9 +136,9 @@ def test_training_is_bit_for_bit_deterministic_and_restores_torch(data):
 
 
 def test_training_without_the_nan_fill_fits_the_networks_fitted_with_it(data, monkeypatch):
-    """enter_torch turns off deterministic mode's NaN fill of new tensors (a quarter of an
-    epoch's time): were any kernel to read memory it had not written, the NaN would reach the
-    weights; the networks are bit for bit those of a run with the fill on."""
+    """enter_torch turns off deterministic mode's NaN fill of new tensors (a tenth of an
+    epoch's time with one thread): were any kernel to read memory it had not written, the NaN
+    would reach the weights; the networks are bit for bit those of a run with the fill on."""
     from drake_push.perception import training
 
     seen = []

@@ -7,8 +7,9 @@ Runs are bit-for-bit reproducible for a seed and a thread count: batches are shu
 `numpy.random.default_rng(seed)` and `torch.use_deterministic_algorithms(True)` is on while
 training (`enter_torch` / `exit_torch`, which restore the settings). Deterministic mode's fill
 of every new tensor with NaN (`torch.utils.deterministic.fill_uninitialized_memory`, a debugging
-aid that took a quarter of an epoch) is off while training: the kernels write every element they
-return, so the networks are bit for bit the same (models/README.md, "Training cost").
+aid: a tenth of an epoch's time with one thread) is off while training: the kernels write every
+element they return, so the networks are bit for bit the same (models/README.md, "Training
+cost").
 """
 
 import dataclasses
