@@ -111,10 +111,9 @@ def test_a_rigid_bumper_has_no_pressure_field_and_reads_the_same_line():
         surfaces = [results.hydroelastic_contact_info(i).contact_surface()
                     for i in range(results.num_hydroelastic_contacts())]
         (surface,) = [s for s in surfaces if {s.id_M(), s.id_N()} & world.bumper_geometries]
-        bumper_has_gradient = (surface.HasGradE_M() if surface.id_M() in world.bumper_geometries
-                               else surface.HasGradE_N())
-        object_has_gradient = (surface.HasGradE_N() if surface.id_M() in world.bumper_geometries
-                               else surface.HasGradE_M())
+        gradients = (surface.HasGradE_M(), surface.HasGradE_N())
+        bumper_has_gradient, object_has_gradient = (
+            gradients if surface.id_M() in world.bumper_geometries else gradients[::-1])
         assert bumper_has_gradient == (bumper == "compliant")
         assert object_has_gradient
 

@@ -44,6 +44,17 @@ def _local(tag) -> str:
     return str(tag).rsplit("}", 1)[-1].rsplit(":", 1)[-1]
 
 
+def _xml_root(path):
+    """The root element of a model file, or None if it is not well-formed XML (left to Drake's
+    parser, which reports it)."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        return ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return None
+
+
 def _numbers(element, name):
     """The numbers of attribute or child `name` of `element`, or None if absent/unparsable."""
     text = element.get(name)
@@ -78,13 +89,10 @@ def check_model_file(path) -> None:
     silently replace the inertia (a 1 kg object) or end the process. One ValueError naming the
     file, the link and the value. Files that are not well-formed XML are left to Drake's parser
     (it reports them); other formats (MuJoCo .xml) are not checked."""
-    import xml.etree.ElementTree as ElementTree
-
     import numpy as np
 
-    try:
-        root = ElementTree.parse(path).getroot()
-    except (ElementTree.ParseError, OSError):
+    root = _xml_root(path)
+    if root is None:
         return
     for link in (e for e in root.iter() if _local(e.tag) == "link"):
         where = f"object model {path}: link {link.get('name', '?')!r}"
@@ -117,11 +125,7 @@ def rigid_hydroelastic_links(path) -> list[str]:
     """Names of the links of a URDF/SDFormat model with a collision declared
     `drake:rigid_hydroelastic` (pydrake cannot read a geometry's compliance type back, so the
     file says it); empty for a file that is not well-formed XML."""
-    import xml.etree.ElementTree as ElementTree
-
-    try:
-        root = ElementTree.parse(path).getroot()
-    except (ElementTree.ParseError, OSError):
-        return []
-    return [link.get("name", "?") for link in root.iter() if _local(link.tag) == "link"
-            and any(_local(e.tag) == "rigid_hydroelastic" for e in link.iter())]
+    root = _xml_root(path)
+    return [] if root is None else [
+        link.get("name", "?") for link in root.iter() if _local(link.tag) == "link"
+        and any(_local(e.tag) == "rigid_hydroelastic" for e in link.iter())]
