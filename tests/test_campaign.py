@@ -24,14 +24,13 @@ from drake_push.experiments.campaign import (
     run_campaign,
     summary_markdown,
 )
+from drake_push.allocator import ALLOCATOR_VARIABLE, preload_library
 from drake_push.experiments.executors import (
-    ALLOCATOR_VARIABLE,
     ProcessExecutor,
     RayExecutor,
     SerialExecutor,
     run_spec,
     run_spec_safely,
-    worker_allocator,
 )
 from drake_push.experiments.paper import (
     NEAR_VAL_TARGETS,
@@ -343,7 +342,7 @@ def test_workers_run_on_tcmalloc_unless_told_otherwise(monkeypatch):
     (the parent process is untouched) unless DRAKE_PUSH_ALLOCATOR=system or LD_PRELOAD is set."""
     monkeypatch.delenv("LD_PRELOAD", raising=False)
     monkeypatch.delenv(ALLOCATOR_VARIABLE, raising=False)
-    assert worker_allocator() is not None, "libtcmalloc-minimal4 is missing: run make setup"
+    assert preload_library() is not None, "libtcmalloc-minimal4 is missing: run make setup"
     for choice, expected in ((None, True), ("system", False), ("tcmalloc", True)):
         if choice is not None:
             monkeypatch.setenv(ALLOCATOR_VARIABLE, choice)
@@ -354,7 +353,7 @@ def test_workers_run_on_tcmalloc_unless_told_otherwise(monkeypatch):
         assert "LD_PRELOAD" not in os.environ
     monkeypatch.setenv(ALLOCATOR_VARIABLE, "jemalloc")
     with pytest.raises(ValueError, match="DRAKE_PUSH_ALLOCATOR must be one of"):
-        worker_allocator()
+        preload_library()
 
 
 def test_a_trial_that_kills_its_worker_is_recorded_and_the_others_finish(tmp_path):

@@ -13,7 +13,6 @@ import dataclasses
 import math
 import os
 import random
-import sys
 import threading
 import time
 import traceback
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_push.allocator import allocator_environment
 from drake_push.experiments.spec import TrialSpec
 from drake_push.experiments.summary import TrialResult, TrialSummary
 from drake_push.experiments.trial import configure, run_trial
@@ -160,39 +160,14 @@ class WorkerStartError(RuntimeError):
 
 
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-ALLOCATOR_VARIABLE = "DRAKE_PUSH_ALLOCATOR"
-"""Environment variable choosing the workers' memory allocator: 'tcmalloc' (the default, where
-the library is installed) or 'system' (glibc's malloc)."""
-ALLOCATOR_CHOICES = ("tcmalloc", "system")
-
-
-def worker_allocator() -> str | None:
-    """The library to preload into spawned workers (LD_PRELOAD), or None for glibc's malloc.
-
-    A tenth of the plant's step is malloc and free: with tcmalloc (Debian `libtcmalloc-minimal4`,
-    installed by `make setup`) the plant alone takes 0.68× and the tactile loop 0.75× the time,
-    with bit-identical trajectories (`benchmarks/bench_allocator.py`). None where the library is
-    missing, where the user preloads something already, or with DRAKE_PUSH_ALLOCATOR=system."""
-    choice = os.environ.get(ALLOCATOR_VARIABLE, "tcmalloc").strip().lower() or "tcmalloc"
-    if choice not in ALLOCATOR_CHOICES:
-        raise ValueError(f"{ALLOCATOR_VARIABLE} must be one of {ALLOCATOR_CHOICES}, got "
-                         f"{os.environ[ALLOCATOR_VARIABLE]!r}")
-    if choice == "system" or os.environ.get("LD_PRELOAD") or not sys.platform.startswith("linux"):
-        return None
-    import ctypes.util
-
-    return ctypes.util.find_library("tcmalloc_minimal")
-
-
 @contextlib.contextmanager
 def _worker_environment():
     """What spawned workers inherit: one BLAS/OpenMP thread each (unless the user set otherwise:
     a pool already fills the cores, and idle BLAS threads spinning beside the other workers
-    cost ~15 % of each trial's time on 2 cores) and `worker_allocator()` preloaded."""
+    cost ~15 % of each trial's time on 2 cores) and tcmalloc preloaded
+    (`drake_push.allocator.allocator_environment`)."""
     added = {name: "1" for name in _THREAD_VARIABLES if name not in os.environ}
-    allocator = worker_allocator()
-    if allocator is not None:
-        added["LD_PRELOAD"] = allocator
+    added.update(allocator_environment())
     os.environ.update(added)
     try:
         yield
