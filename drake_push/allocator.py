@@ -6,8 +6,8 @@ and free take about a quarter of the plant's time. With gperftools' tcmalloc (De
 states to the bit in less time: the plant alone 0.60-0.89x, the tactile loop 0.60-0.75x, the
 LiDAR loop 0.89-0.97x glibc's (`benchmarks/bench_allocator.py`, two days' runs;
 docs/results/README.md, "Speed" and "The command on tcmalloc"). The CPM's
-training gives the same networks to the bit under either, in about the same time
-(`bench_allocator.py --workload training`).
+training gives the same networks to the bit under either, in 0.90-1.04x the time
+(`bench_allocator.py --workload training`, two runs).
 
 An allocator is chosen when a process starts (LD_PRELOAD), so:
 - the `drake-push` command starts itself once more under it before a command that simulates or

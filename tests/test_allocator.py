@@ -1,5 +1,6 @@
-"""drake_push.allocator: the `drake-push` command and the training's second process run on
-tcmalloc (Debian libtcmalloc-minimal4, installed by make setup) unless told otherwise."""
+"""drake_push.allocator: the `drake-push` command restarts itself on tcmalloc (Debian
+libtcmalloc-minimal4, installed by make setup) unless told otherwise. (The campaign pool's
+workers: tests/test_campaign.py.)"""
 
 import os
 import subprocess
