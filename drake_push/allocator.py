@@ -3,9 +3,9 @@
 Drake's discrete hydroelastic step allocates and frees many small blocks, and glibc's malloc
 and free take about a quarter of the plant's time. With gperftools' tcmalloc (Debian
 `libtcmalloc-minimal4`, installed by `make setup`) preloaded, a simulation gives the same
-states to the bit in less time: the plant alone 0.60-0.89x, the tactile loop 0.60-0.75x, the
-LiDAR loop 0.89-0.97x glibc's (`benchmarks/bench_allocator.py`, two days' runs;
-docs/results/README.md, "Speed" and "The command on tcmalloc"). The CPM's
+states to the bit, mostly in less time: the tactile loop 0.60-0.96x, the LiDAR loop
+0.75-1.05x glibc's over the runs of two days (`benchmarks/bench_allocator.py` and single
+pushes; docs/results/README.md, "Speed" and "The command on tcmalloc"). The CPM's
 training gives the same networks to the bit under either, in 0.90-1.04x the time
 (`bench_allocator.py --workload training`, two runs).
 
