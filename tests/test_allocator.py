@@ -40,6 +40,7 @@ def test_the_restart_runs_the_same_command_line_with_tcmalloc_preloaded(execve_c
                                              ("LD_PRELOAD", "libjemalloc.so.2")])
 def test_no_restart_with_the_system_allocator_or_a_users_preload(execve_calls, monkeypatch,
                                                                   variable, value):
+    assert preload_library() is not None  # without the setting it would restart
     monkeypatch.setenv(variable, value)
     restart_under_allocator()
     assert execve_calls == []
@@ -49,11 +50,15 @@ def test_a_failed_restart_carries_on_in_this_process(monkeypatch):
     monkeypatch.delenv("LD_PRELOAD", raising=False)
     monkeypatch.delenv(ALLOCATOR_VARIABLE, raising=False)
 
-    def fail(*_):
+    tried = []
+
+    def fail(*call):
+        tried.append(call)
         raise PermissionError("exec refused")
 
     monkeypatch.setattr(allocator.os, "execve", fail)
-    assert restart_under_allocator() is None
+    assert restart_under_allocator() is None  # no exception
+    assert len(tried) == 1  # the restart was tried, and refused
 
 
 def test_a_bad_choice_is_an_error_naming_the_variable_and_the_choices(monkeypatch):

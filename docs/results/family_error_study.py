@@ -25,27 +25,23 @@ YAW_BINS = (1.0, 2.0, 4.0, 8.0)
 """Upper edges (°) of the off-flush bins; a last bin holds the rest."""
 
 
-def shape_class(object_name: str) -> str:
-    for name in ("hexagonal_prism", "l_shape", "t_shape", "triangular_prism", "cylinder", "box"):
-        if name in Path(object_name).stem:
-            return name if Path(object_name).stem.startswith("obj_") else f"paper {name}"
-    return "paper " + Path(object_name).stem
+def shape_and_flush_yaw(object_file: str) -> tuple[str, float]:
+    """(the object's shape class, the paper object's name for the paper's objects; its yaw (rad)
+    in the robot's frame at which one of its faces lies flush on the bumper): 0 for a box; for
+    a hexagonal prism, whose polygon's vertices sit at its `rotation_deg` + k·60°, the yaw that
+    turns a face's outward normal (at rotation + 30°) to face the robot."""
+    from drake_push.report.cells import family_entry
 
-
-def flush_yaw(object_file: str, cls: str) -> float:
-    """The object's yaw (rad) in the robot's frame at which one of its faces lies flush on the
-    bumper: 0 for a box; for a hexagonal prism, whose polygon's vertices sit at rotation +
-    k·60°, the yaw that turns a face's outward normal (at rotation + 30°) to face the robot."""
+    entry = family_entry(object_file)
+    if entry is None:
+        return "paper " + Path(object_file).stem, 0.0
+    cls = entry["shape_class"]
     if cls != "hexagonal_prism":
-        return 0.0
-    from drake_push.sim.family_io import load_manifest
-
-    path = Path(object_file)
-    entry = next(o for o in load_manifest(path.parent)["objects"] if o["file"] == path.name)
-    return math.radians(30.0 - entry["dimensions"]["rotation_deg"])
+        return cls, 0.0
+    return cls, math.radians(30.0 - entry["dimensions"]["rotation_deg"])
 
 
-def yaw_bin(cls: str, relative_yaw: np.ndarray, flush: float) -> np.ndarray:
+def yaw_bin(cls: str, flush: float, relative_yaw: np.ndarray) -> np.ndarray:
     """Each frame's off-flush bin label, or the class name alone for shapes without faces."""
     if cls not in FACE_PERIOD:
         return np.full(relative_yaw.shape, cls, dtype=object)
@@ -76,8 +72,7 @@ def errors(folder: Path, model_dir: Path) -> dict:
         last = np.arange(WINDOW - 1, len(X))  # the frame each window ends at
         kind, l = series["contact"][last, 0], series["contact"][last, 1]
         yaw = series["object_pose"][last, 2] - series["base_pose"][last, 2]
-        cls = shape_class(record.spec.object)
-        bins = yaw_bin(cls, yaw, flush_yaw(record.spec.object, cls))
+        bins = yaw_bin(*shape_and_flush_yaw(record.spec.object), yaw)
         for j in np.flatnonzero(kind > 0):
             geometric = geometric_contact(ends[last[j]])[1]
             groups[bins[j]].append((l_hat[j] - l[j], geometric - l[j], kind[j]))

@@ -10,7 +10,8 @@ Bad input raises ValueError anywhere below; `main` prints it as one line and exi
 
 Started as a command (`drake-push ...` or `python -m drake_push.cli ...`), `main` starts itself
 once more on tcmalloc before a command that simulates or trains (`drake_push.allocator`: the
-same results to the bit, in less time; `DRAKE_PUSH_ALLOCATOR=system` keeps glibc's malloc).
+same results to the bit, mostly in less time; `DRAKE_PUSH_ALLOCATOR=system` keeps glibc's
+malloc).
 """
 
 import argparse
