@@ -94,6 +94,32 @@ def test_push_force_is_mu_m_g(name, bumper):
     assert np.max(np.abs(np.array(forces) - expected)) < 0.1 * expected
 
 
+@pytest.mark.parametrize("name, object_name", [("mu1", "box"), ("mu2", "box"),
+                                               ("mu1", "cylinder")])
+def test_push_force_is_mu_m_g_with_a_20_ms_plant_step(name, object_name):
+    """The opt-in plant step of 20 ms (docs/results/README.md, "A 20 ms plant step") keeps the
+    quasi-static push force μ·m·g of a constant-speed push, and the skin's reading of it."""
+    pair = FRICTION_SETS[name]
+    world_config = WorldConfig(object=object_name, friction=pair)
+    world_config.plant.time_step = 0.02
+    simulator, world, skin = constant_push(world_config)
+    assert world.plant.time_step() == 0.02
+    assert WorldConfig().plant.time_step == 0.01  # the default's own config is untouched
+    simulator.AdvanceTo(2.0)
+    context = skin.GetMyContextFromRoot(simulator.get_context())
+    forces, contacts = [], []
+    for k in range(20):
+        simulator.AdvanceTo(2.0 + 0.1 * (k + 1))
+        forces.append(skin.get_normal_force_output_port().Eval(context)[0])
+        contacts.append(skin.get_contact_output_port().Eval(context).copy())
+    expected = pair.object_ground * world.object_mass * GRAVITY
+    assert np.mean(forces) == pytest.approx(expected, rel=0.01)
+    contacts = np.array(contacts)
+    kind = 2 if object_name == "box" else 1  # the box's face is a line, the cylinder a point
+    assert np.all(contacts[:, 0] == kind)
+    assert np.all(np.abs(contacts[:, 1]) < 0.005)  # centred, as with the 10 ms step
+
+
 def test_a_rigid_bumper_has_no_pressure_field_and_reads_the_same_line():
     """With bumper_compliance 'rigid' the bumper–box contact surface has a pressure gradient on
     the box's side only (a compliant body has one, a rigid body none), and the skin still reads
