@@ -134,6 +134,21 @@ def wall_time(make, config, command, sim_time) -> float:
     return timed(make, config, command, sim_time)[0]
 
 
+def timed_push(config: SystemConfig, sim_time: float) -> tuple[float, float, np.ndarray]:
+    """(wall s, CPU s, the object's final position in the world (m)) of the closed loop of
+    `config` pushing towards (2, 2) for `sim_time` simulated seconds, Initialize included."""
+    system = build_system(config, [2.0, 2.0])
+    simulator = Simulator(system.diagram)
+    start, cpu = time.perf_counter(), time.process_time()
+    simulator.Initialize()
+    simulator.AdvanceTo(sim_time)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    plant = system.world.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    body = plant.GetBodyByName(system.world.object_body_name, system.world.object)
+    return wall, cpu, plant.EvalBodyPoseInWorld(context, body).translation()
+
+
 def timed(make, config, command, sim_time) -> tuple[float, float]:
     """(wall, CPU) seconds of simulating `sim_time` s of the Diagram `make` builds."""
     simulator = make(config, command)

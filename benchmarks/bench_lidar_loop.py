@@ -16,35 +16,18 @@ import argparse
 import dataclasses
 import os
 import statistics
-import time
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from bench_closed_loop import timed_push
 
 from drake_push.experiments.trial import configure
 from drake_push.sim.objects import OBJECTS
-from drake_push.station.builder import build_system
 from drake_push.station.config import load_system_config
 
 
 def with_backend(config, backend: str):
     lidar = dataclasses.replace(config.sensors.lidar, backend=backend)
     return dataclasses.replace(config, sensors=dataclasses.replace(config.sensors, lidar=lidar))
-
-
-def timed_push(config, sim_time: float) -> tuple[float, np.ndarray]:
-    """(wall time (s) of `sim_time` simulated seconds after Initialize, the object's final
-    position (m) in the world)."""
-    system = build_system(config, [2.0, 2.0])
-    simulator = Simulator(system.diagram)
-    start = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(sim_time)
-    wall = time.perf_counter() - start
-    plant = system.world.plant
-    context = plant.GetMyContextFromRoot(simulator.get_context())
-    body = plant.GetBodyByName(system.world.object_body_name, system.world.object)
-    return wall, plant.EvalBodyPoseInWorld(context, body).translation()
 
 
 def main():
@@ -65,7 +48,7 @@ def main():
         ends = {}
         for _ in range(args.repeats):
             for backend, config in configs.items():
-                wall, ends[backend] = timed_push(config, args.sim_time)
+                wall, _, ends[backend] = timed_push(config, args.sim_time)
                 walls[backend].append(wall)
         render, cast = (statistics.median(walls[b]) for b in ("render", "raycast"))
         ratios.append(cast / render)

@@ -16,15 +16,12 @@ import argparse
 import copy
 import os
 import statistics
-import time
 
 import numpy as np
-from bench_closed_loop import plant_alone, recorded_command, timed
-from pydrake.systems.analysis import Simulator
+from bench_closed_loop import plant_alone, recorded_command, timed, timed_push
 
 from drake_push.experiments.trial import configure
 from drake_push.sim.objects import OBJECTS
-from drake_push.station.builder import build_system
 from drake_push.station.config import SystemConfig, load_system_config
 
 DEFAULT_STEP = 0.01
@@ -34,21 +31,6 @@ def with_time_step(config: SystemConfig, step: float) -> SystemConfig:
     config = copy.deepcopy(config)  # MultibodyPlantConfig is no dataclass: set it on a copy
     config.world.plant.time_step = step
     return config
-
-
-def timed_loop(config: SystemConfig, sim_time: float) -> tuple[float, np.ndarray]:
-    """(CPU seconds, the object's final [x, y] in the world) of the closed loop pushing to
-    (2, 2) for `sim_time` s."""
-    system = build_system(config, [2.0, 2.0])
-    simulator = Simulator(system.diagram)
-    simulator.Initialize()
-    cpu = time.process_time()
-    simulator.AdvanceTo(sim_time)
-    cpu = time.process_time() - cpu
-    plant = system.world.plant
-    context = plant.GetMyContextFromRoot(simulator.get_context())
-    body = plant.GetBodyByName(system.world.object_body_name, system.world.object)
-    return cpu, plant.EvalBodyPoseInWorld(context, body).translation()[:2]
 
 
 def main() -> None:
@@ -77,7 +59,7 @@ def main() -> None:
             for step in steps:
                 cpu[step, "plant"].append(timed(plant_alone, configs[step], commands[step],
                                                 args.sim_time)[1])
-                seconds, ends[step] = timed_loop(configs[step], args.sim_time)
+                _, seconds, ends[step] = timed_push(configs[step], args.sim_time)
                 cpu[step, "loop"].append(seconds)
         median = {key: statistics.median(values) for key, values in cpu.items()}
         line = f"{name:16s}"
@@ -85,7 +67,7 @@ def main() -> None:
             short, long = median[steps[0], what], median[steps[1], what]
             line += (f" {args.sim_time / short:6.1f} / {args.sim_time / long:5.1f}"
                      f" {long / short:6.2f}x")
-        apart = np.linalg.norm(ends[steps[0]] - ends[steps[1]])
+        apart = np.linalg.norm(ends[steps[0]][:2] - ends[steps[1]][:2])
         print(f"{line} {100 * apart:22.2f} cm")
 
 
