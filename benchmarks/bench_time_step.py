@@ -1,15 +1,17 @@
-"""The plant and a closed loop at a longer plant time step against the default 10 ms, in one
-process (`world.plant.time_step`).
+"""The plant and a closed loop at a longer plant time step, or with triangle contact surfaces,
+against the defaults (10 ms, polygons), in one process (`world.plant.time_step`,
+`world.plant.contact_surface_representation`).
 
-For each paper object, each time step pushes towards (2, 2) for SIM_TIME seconds: the plant
+For each paper object, the default and the candidate each push towards (2, 2) for SIM_TIME seconds: the plant
 alone, driven by the loop's own recorded command (`bench_closed_loop.py`), and the whole loop of
-`--system` (the skin-driven `tactile` by default). Runs alternate between the time steps and the
+`--system` (the skin-driven `tactile` by default). Runs alternate between the two and the
 median CPU time of each is kept, so machine noise hits both alike. Printed per object: the
-real-time factors by CPU time, the ratio longer / default (below 1: the longer step is cheaper),
-and how far apart the loops leave the object (the pushes' agreement).
+real-time factors by CPU time, the ratio candidate / default (below 1: the candidate is
+cheaper), and how far apart the loops leave the object (the pushes' agreement).
 
-    python benchmarks/bench_time_step.py [--time-step 0.02] [--system tactile]
-        [--sim-time 60] [--repeats 2]
+    python benchmarks/bench_time_step.py [--time-step 0.02] [--representation polygon]
+        [--system tactile] [--sim-time 60] [--repeats 2]
+    python benchmarks/bench_time_step.py --time-step 0.01 --representation triangle
 """
 
 import argparse
@@ -24,12 +26,13 @@ from drake_push.experiments.trial import configure
 from drake_push.sim.objects import OBJECTS
 from drake_push.station.config import SystemConfig, load_system_config
 
-DEFAULT_STEP = 0.01
+DEFAULT_STEP, DEFAULT_SURFACE = 0.01, "polygon"
 
 
-def with_time_step(config: SystemConfig, step: float) -> SystemConfig:
+def with_plant(config: SystemConfig, step: float, representation: str) -> SystemConfig:
     config = copy.deepcopy(config)  # MultibodyPlantConfig is no dataclass: set it on a copy
     config.world.plant.time_step = step
+    config.world.plant.contact_surface_representation = representation
     return config
 
 
@@ -37,37 +40,44 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--time-step", type=float, default=0.02,
                         help="the plant time step (s) compared with the default 0.01")
+    parser.add_argument("--representation", choices=("polygon", "triangle"), default="polygon",
+                        help="the candidate's contact-surface representation")
     parser.add_argument("--system", default="tactile", help="the loop's shipped system")
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
     if not 0 < args.time_step <= 0.05:
         parser.error(f"--time-step must be in (0, 0.05] s, got {args.time_step}")
-    steps = (DEFAULT_STEP, args.time_step)
+    settings = ((DEFAULT_STEP, DEFAULT_SURFACE), (args.time_step, args.representation))
+    if settings[0] == settings[1]:
+        parser.error(f"the candidate (--time-step {args.time_step}, --representation "
+                     f"{args.representation}) is the default; change one of them")
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"{args.system}, {args.sim_time:g} s per push, time steps {steps[0]:g} / "
-          f"{steps[1]:g} s, {args.repeats} runs of each, in turn; RTF by CPU time")
+    print(f"{args.system}, {args.sim_time:g} s per push, default / candidate: "
+          + " / ".join(f"{step:g} s with {surface}s" for step, surface in settings)
+          + f", {args.repeats} runs of each, in turn; RTF by CPU time")
     print(f"{'object':16s} {'plant RTF':>15s} {'ratio':>7s} {'loop RTF':>15s} {'ratio':>7s} "
           f"{'objects apart at the end':>25s}")
     for name in OBJECTS:
         base = configure(load_system_config(args.system), name, "mu1")
-        configs = {step: with_time_step(base, step) for step in steps}
-        commands = {step: recorded_command(configs[step], args.sim_time) for step in steps}
-        cpu = {(step, what): [] for step in steps for what in ("plant", "loop")}
+        configs = {setting: with_plant(base, *setting) for setting in settings}
+        commands = {setting: recorded_command(configs[setting], args.sim_time)
+                    for setting in settings}
+        cpu = {(setting, what): [] for setting in settings for what in ("plant", "loop")}
         ends = {}
         for _ in range(args.repeats):
-            for step in steps:
-                cpu[step, "plant"].append(timed(plant_alone, configs[step], commands[step],
-                                                args.sim_time)[1])
-                _, seconds, ends[step] = timed_push(configs[step], args.sim_time)
-                cpu[step, "loop"].append(seconds)
+            for setting in settings:
+                cpu[setting, "plant"].append(timed(plant_alone, configs[setting],
+                                                   commands[setting], args.sim_time)[1])
+                _, seconds, ends[setting] = timed_push(configs[setting], args.sim_time)
+                cpu[setting, "loop"].append(seconds)
         median = {key: statistics.median(values) for key, values in cpu.items()}
         line = f"{name:16s}"
         for what in ("plant", "loop"):
-            short, long = median[steps[0], what], median[steps[1], what]
-            line += (f" {args.sim_time / short:6.1f} / {args.sim_time / long:5.1f}"
-                     f" {long / short:6.2f}x")
-        apart = np.linalg.norm(ends[steps[0]][:2] - ends[steps[1]][:2])
+            default, candidate = median[settings[0], what], median[settings[1], what]
+            line += (f" {args.sim_time / default:6.1f} / {args.sim_time / candidate:5.1f}"
+                     f" {candidate / default:6.2f}x")
+        apart = np.linalg.norm(ends[settings[0]][:2] - ends[settings[1]][:2])
         print(f"{line} {100 * apart:22.2f} cm")
 
 

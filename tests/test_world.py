@@ -74,6 +74,19 @@ def test_bad_placement_and_contact_approximation():
         config.validate()
 
 
+def skin_readings(simulator, skin, samples: int, start: float = 2.0):
+    """(normal forces (N), contacts [type, l (m)]) the skin reads at `samples` instants 0.1 s
+    apart after `start` s of `simulator`'s push."""
+    simulator.AdvanceTo(start)
+    context = skin.GetMyContextFromRoot(simulator.get_context())
+    forces, contacts = [], []
+    for k in range(samples):
+        simulator.AdvanceTo(start + 0.1 * (k + 1))
+        forces.append(skin.get_normal_force_output_port().Eval(context)[0])
+        contacts.append(skin.get_contact_output_port().Eval(context).copy())
+    return np.array(forces), np.array(contacts)
+
+
 @pytest.mark.parametrize("name, bumper", [("mu1", "compliant"), ("mu2", "compliant"),
                                           ("mu1", "rigid"), ("mu2", "rigid")])
 def test_push_force_is_mu_m_g(name, bumper):
@@ -82,12 +95,7 @@ def test_push_force_is_mu_m_g(name, bumper):
     pair = FRICTION_SETS[name]
     simulator, world, skin = constant_push(WorldConfig(object="box", friction=pair,
                                                        bumper_compliance=bumper))
-    simulator.AdvanceTo(2.0)
-    context = skin.GetMyContextFromRoot(simulator.get_context())
-    forces = []
-    for k in range(20):
-        simulator.AdvanceTo(2.0 + 0.1 * (k + 1))
-        forces.append(skin.get_normal_force_output_port().Eval(context)[0])
+    forces, _ = skin_readings(simulator, skin, samples=20)
     expected = pair.object_ground * world.object_mass * GRAVITY
     assert world.object_mass == pytest.approx(20.0)
     assert np.mean(forces) == pytest.approx(expected, rel=0.05)
@@ -105,19 +113,34 @@ def test_push_force_is_mu_m_g_with_a_20_ms_plant_step(name, object_name):
     simulator, world, skin = constant_push(world_config)
     assert world.plant.time_step() == 0.02
     assert WorldConfig().plant.time_step == 0.01  # the default's own config is untouched
-    simulator.AdvanceTo(2.0)
-    context = skin.GetMyContextFromRoot(simulator.get_context())
-    forces, contacts = [], []
-    for k in range(20):
-        simulator.AdvanceTo(2.0 + 0.1 * (k + 1))
-        forces.append(skin.get_normal_force_output_port().Eval(context)[0])
-        contacts.append(skin.get_contact_output_port().Eval(context).copy())
+    forces, contacts = skin_readings(simulator, skin, samples=20)
     expected = pair.object_ground * world.object_mass * GRAVITY
     assert np.mean(forces) == pytest.approx(expected, rel=0.01)
-    contacts = np.array(contacts)
     kind = 2 if object_name == "box" else 1  # the box's face is a line, the cylinder a point
     assert np.all(contacts[:, 0] == kind)
     assert np.all(np.abs(contacts[:, 1]) < 0.005)  # centred, as with the 10 ms step
+
+
+@pytest.mark.parametrize("object_name", ["box", "cylinder"])
+def test_the_skin_reads_a_triangle_contact_surface(object_name):
+    """With `contact_surface_representation: triangle` (docs/results/README.md, "Triangle
+    contact surfaces") the contact surfaces are triangle meshes, and the skin reads them as it
+    reads polygons: the push force μ·m·g and the contact centred on the bumper, a line for the
+    box's face and a point for the cylinder."""
+    pair = FRICTION_SETS["mu1"]
+    world_config = WorldConfig(object=object_name, friction=pair)
+    world_config.plant.contact_surface_representation = "triangle"
+    simulator, world, skin = constant_push(world_config)
+    forces, contacts = skin_readings(simulator, skin, samples=10)
+    results = world.plant.get_contact_results_output_port().Eval(
+        world.plant.GetMyContextFromRoot(simulator.get_context()))
+    surfaces = [results.hydroelastic_contact_info(i).contact_surface()
+                for i in range(results.num_hydroelastic_contacts())]
+    assert surfaces and all(surface.is_triangle() for surface in surfaces)
+    expected = pair.object_ground * world.object_mass * GRAVITY
+    assert np.mean(forces) == pytest.approx(expected, rel=0.02)
+    assert np.all(contacts[:, 0] == (2 if object_name == "box" else 1))
+    assert np.all(np.abs(contacts[:, 1]) < 0.005)
 
 
 def test_a_rigid_bumper_has_no_pressure_field_and_reads_the_same_line():

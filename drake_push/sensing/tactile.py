@@ -128,6 +128,24 @@ def polygon_members(face_data) -> tuple[np.ndarray, np.ndarray]:
 _POINTS = np.dtype((np.float64, 3))
 
 
+def surface_mesh(surface):
+    """(mesh, pressure field, (V, 3) vertices in the world, members, offsets) of a hydroelastic
+    ContactSurface in either representation (`world.plant.contact_surface_representation`):
+    the polygons' or triangles' vertex indices one after the other and where each face's run
+    starts (`polygon_members`)."""
+    if surface.is_triangle():
+        mesh = surface.tri_mesh_W()
+        triangles = mesh.triangles()
+        members = np.fromiter((t.vertex(i) for t in triangles for i in range(3)),
+                              dtype=np.intp, count=3 * len(triangles))
+        return (mesh, surface.tri_e_MN(), np.array(mesh.vertices(), dtype=float).reshape(-1, 3),
+                members, np.arange(0, 3 * len(triangles), 3, dtype=np.intp))
+    mesh = surface.poly_mesh_W()
+    count = mesh.num_vertices()
+    vertices = np.fromiter(map(mesh.vertex, range(count)), dtype=_POINTS, count=count)
+    return (mesh, surface.poly_e_MN(), vertices) + polygon_members(mesh.face_data())
+
+
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
                  base_pose: np.ndarray, centroids: bool = True) -> ContactPatch:
     """Collects the bumper–object hydroelastic polygons of `contact_results` in the base frame
@@ -135,9 +153,10 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
     its area, exact for the linear pressure field on it. With `centroids` False the patch's
     y_centroid is left empty (the skin reads only the y ranges and the forces).
 
-    The mesh is read with one binding call per vertex and three per polygon (pydrake has no bulk
-    accessor for polygon meshes): through `map` into `np.fromiter`, which costs less than a
-    Python loop and a list."""
+    A polygon mesh is read with one binding call per vertex and three per polygon (pydrake has
+    no bulk accessor for polygon meshes): through `map` into `np.fromiter`, which costs less
+    than a Python loop and a list. A triangle mesh (the plant 2.0–2.8 times slower;
+    docs/results/README.md, "Triangle contact surfaces") has its vertices in one call."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)
     parts = []
@@ -146,11 +165,9 @@ def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
         ids = {surface.id_M(), surface.id_N()}
         if not (ids & bumper_ids and ids & object_ids):
             continue
-        mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
-        count, faces = mesh.num_vertices(), range(mesh.num_faces())
-        vertices = np.fromiter(map(mesh.vertex, range(count)), dtype=_POINTS, count=count)
+        mesh, field, vertices, members, offsets = surface_mesh(surface)
+        faces = range(mesh.num_elements())
         vertex_y = -s * (vertices[:, 0] - x) + c * (vertices[:, 1] - y)
-        members, offsets = polygon_members(mesh.face_data())
         y_members = vertex_y[members]
         points = list(map(mesh.element_centroid, faces))
         force = (np.fromiter(map(field.EvaluateCartesian, faces, points), dtype=float,
