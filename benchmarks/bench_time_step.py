@@ -2,12 +2,13 @@
 against the defaults (10 ms, polygons), in one process (`world.plant.time_step`,
 `world.plant.contact_surface_representation`).
 
-For each paper object, the default and the candidate each push towards (2, 2) for SIM_TIME seconds: the plant
-alone, driven by the loop's own recorded command (`bench_closed_loop.py`), and the whole loop of
-`--system` (the skin-driven `tactile` by default). Runs alternate between the two and the
-median CPU time of each is kept, so machine noise hits both alike. Printed per object: the
-real-time factors by CPU time, the ratio candidate / default (below 1: the candidate is
-cheaper), and how far apart the loops leave the object (the pushes' agreement).
+For each paper object, the default and the candidate each push towards (2, 2) for SIM_TIME
+seconds: the plant alone, driven by the loop's own recorded command (`bench_closed_loop.py`),
+and the whole loop of `--system` (the skin-driven `tactile` by default, or a system YAML file).
+Runs alternate between the two and the median CPU time of each is kept, so machine noise hits
+both alike. Printed per object: the real-time factors by CPU time, the ratio candidate / default
+(below 1: the candidate is cheaper), and how far apart the loops leave the object (the pushes'
+agreement).
 
     python benchmarks/bench_time_step.py [--time-step 0.02] [--representation polygon]
         [--system tactile] [--sim-time 60] [--repeats 2]
@@ -42,7 +43,8 @@ def main() -> None:
                         help="the plant time step (s) compared with the default 0.01")
     parser.add_argument("--representation", choices=("polygon", "triangle"), default="polygon",
                         help="the candidate's contact-surface representation")
-    parser.add_argument("--system", default="tactile", help="the loop's shipped system")
+    parser.add_argument("--system", default="tactile",
+                        help="the loop's shipped system or a system YAML file")
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()

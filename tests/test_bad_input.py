@@ -75,6 +75,10 @@ SYSTEM_YAML = [
      r"unknown key world\.plant\.time_stepp \(known in MultibodyPlantConfig: time_step"),
     ("contact_model", "world: {plant: {contact_model: magic}}",
      r"plant\.contact_model must be one of \(.*\), got 'magic'"),
+    # Drake's point contact model ran, with a skin that never saw a contact (nan results).
+    ("point_contact_model", "world: {plant: {contact_model: point}}",
+     r"plant\.contact_model must be one of \('hydroelastic_with_fallback', 'hydroelastic'\) "
+     r"\(the tactile skin reads hydroelastic contact surfaces\), got 'point'"),
     ("contact_surface", "world: {plant: {contact_surface_representation: magic}}",
      r"plant\.contact_surface_representation must be one of \(.*\), got 'magic'"),
     ("penetration_allowance", "world: {plant: {penetration_allowance: 0.0}}",

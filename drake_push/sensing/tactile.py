@@ -148,14 +148,14 @@ def surface_mesh(surface):
 
 def bumper_patch(contact_results: ContactResults, bumper_ids, object_ids,
                  base_pose: np.ndarray, centroids: bool = True) -> ContactPatch:
-    """Collects the bumper–object hydroelastic polygons of `contact_results` in the base frame
+    """Collects the bumper–object hydroelastic faces of `contact_results` in the base frame
     R given the base pose [x, y, θ] in the world. A polygon's force is its centroid pressure ×
     its area, exact for the linear pressure field on it. With `centroids` False the patch's
     y_centroid is left empty (the skin reads only the y ranges and the forces).
 
     A polygon mesh is read with one binding call per vertex and three per polygon (pydrake has
     no bulk accessor for polygon meshes): through `map` into `np.fromiter`, which costs less
-    than a Python loop and a list. A triangle mesh (the plant 2.0–2.8 times slower;
+    than a Python loop and a list. A triangle mesh (the plant 2.0–3.2 times slower;
     docs/results/README.md, "Triangle contact surfaces") has its vertices in one call."""
     x, y, theta = base_pose
     c, s = math.cos(theta), math.sin(theta)

@@ -70,7 +70,7 @@ class _HalfSpaceDeformableNotice(logging.Filter):
 logging.getLogger("drake").addFilter(_HalfSpaceDeformableNotice())
 
 _CONTACT_APPROXIMATIONS = ("lagged", "similar", "sap", "tamsi")
-_CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
+_CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic")  # the skin needs hydroelastic
 _CONTACT_SURFACES = ("polygon", "triangle")
 
 
@@ -207,8 +207,8 @@ class WorldConfig:
                f"got {self.plant.discrete_contact_approximation!r}")
         # Drake throws a RuntimeError for these, or aborts the process for the last two.
         check(self.plant.contact_model in _CONTACT_MODELS,
-              f"plant.contact_model must be one of {_CONTACT_MODELS}, got "
-              f"{self.plant.contact_model!r}")
+              f"plant.contact_model must be one of {_CONTACT_MODELS} (the tactile skin reads "
+              f"hydroelastic contact surfaces), got {self.plant.contact_model!r}")
         check(self.plant.contact_surface_representation in _CONTACT_SURFACES,
               f"plant.contact_surface_representation must be one of {_CONTACT_SURFACES}, got "
               f"{self.plant.contact_surface_representation!r}")
