@@ -48,9 +48,11 @@ def main() -> None:
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
-    if not 0 < args.time_step <= 0.05:
-        parser.error(f"--time-step must be in (0, 0.05] s, got {args.time_step}")
     settings = ((DEFAULT_STEP, DEFAULT_SURFACE), (args.time_step, args.representation))
+    try:  # the world's own check of the time step
+        with_plant(SystemConfig(), *settings[1]).world.validate()
+    except ValueError as error:
+        parser.error(f"--time-step: {error}")
     if settings[0] == settings[1]:
         parser.error(f"the candidate (--time-step {args.time_step}, --representation "
                      f"{args.representation}) is the default; change one of them")

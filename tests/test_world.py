@@ -99,48 +99,37 @@ def test_push_force_is_mu_m_g(name, bumper):
     expected = pair.object_ground * world.object_mass * GRAVITY
     assert world.object_mass == pytest.approx(20.0)
     assert np.mean(forces) == pytest.approx(expected, rel=0.05)
-    assert np.max(np.abs(np.array(forces) - expected)) < 0.1 * expected
+    assert np.max(np.abs(forces - expected)) < 0.1 * expected
 
 
+@pytest.mark.parametrize("field, value", [("time_step", 0.02),
+                                          ("contact_surface_representation", "triangle")])
 @pytest.mark.parametrize("name, object_name", [("mu1", "box"), ("mu2", "box"),
                                                ("mu1", "cylinder")])
-def test_push_force_is_mu_m_g_with_a_20_ms_plant_step(name, object_name):
-    """The opt-in plant step of 20 ms (docs/results/README.md, "A 20 ms plant step") keeps the
-    quasi-static push force μ·m·g of a constant-speed push, and the skin's reading of it."""
+def test_push_force_is_mu_m_g_with_another_plant_setting(field, value, name, object_name):
+    """The opt-in plant settings (docs/results/README.md: "A 20 ms plant step", "Triangle
+    contact surfaces") keep the quasi-static push force μ·m·g of a constant-speed push, and the
+    skin's reading of it: the box's face a centred line, the cylinder a centred point. With
+    triangles the contact surfaces are triangle meshes, which the skin reads as it reads
+    polygons."""
     pair = FRICTION_SETS[name]
     world_config = WorldConfig(object=object_name, friction=pair)
-    world_config.plant.time_step = 0.02
+    setattr(world_config.plant, field, value)
     simulator, world, skin = constant_push(world_config)
-    assert world.plant.time_step() == 0.02
+    assert world.plant.time_step() == world_config.plant.time_step
     assert WorldConfig().plant.time_step == 0.01  # the default's own config is untouched
     forces, contacts = skin_readings(simulator, skin, samples=20)
-    expected = pair.object_ground * world.object_mass * GRAVITY
-    assert np.mean(forces) == pytest.approx(expected, rel=0.01)
-    kind = 2 if object_name == "box" else 1  # the box's face is a line, the cylinder a point
-    assert np.all(contacts[:, 0] == kind)
-    assert np.all(np.abs(contacts[:, 1]) < 0.005)  # centred, as with the 10 ms step
-
-
-@pytest.mark.parametrize("object_name", ["box", "cylinder"])
-def test_the_skin_reads_a_triangle_contact_surface(object_name):
-    """With `contact_surface_representation: triangle` (docs/results/README.md, "Triangle
-    contact surfaces") the contact surfaces are triangle meshes, and the skin reads them as it
-    reads polygons: the push force μ·m·g and the contact centred on the bumper, a line for the
-    box's face and a point for the cylinder."""
-    pair = FRICTION_SETS["mu1"]
-    world_config = WorldConfig(object=object_name, friction=pair)
-    world_config.plant.contact_surface_representation = "triangle"
-    simulator, world, skin = constant_push(world_config)
-    forces, contacts = skin_readings(simulator, skin, samples=10)
     results = world.plant.get_contact_results_output_port().Eval(
         world.plant.GetMyContextFromRoot(simulator.get_context()))
     surfaces = [results.hydroelastic_contact_info(i).contact_surface()
                 for i in range(results.num_hydroelastic_contacts())]
-    assert surfaces and all(surface.is_triangle() for surface in surfaces)
+    assert surfaces and all(surface.is_triangle() == (value == "triangle")
+                            for surface in surfaces)
     expected = pair.object_ground * world.object_mass * GRAVITY
-    assert np.mean(forces) == pytest.approx(expected, rel=0.02)
-    assert np.all(contacts[:, 0] == (2 if object_name == "box" else 1))
-    assert np.all(np.abs(contacts[:, 1]) < 0.005)
+    assert np.mean(forces) == pytest.approx(expected, rel=0.01)
+    kind = 2 if object_name == "box" else 1  # the box's face is a line, the cylinder a point
+    assert np.all(contacts[:, 0] == kind)
+    assert np.all(np.abs(contacts[:, 1]) < 0.005)  # centred, as with the defaults
 
 
 def test_a_rigid_bumper_has_no_pressure_field_and_reads_the_same_line():
