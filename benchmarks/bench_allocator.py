@@ -21,6 +21,7 @@ same to the bit under every allocator.
                                          [--repeats 3]
     python benchmarks/bench_allocator.py --workload training [--data runs/repro/data/windows.npz]
                                          [--windows 60000] [--epochs 6] [--repeats 3]
+                                         [--precision float32]
 
 Allocators looked for (Debian packages): libtcmalloc-minimal4 (gperftools' tcmalloc) and
 libjemalloc2; glibc with larger per-thread caches (GLIBC_TUNABLES) is a third candidate that
@@ -93,7 +94,7 @@ def child(object_name: str, system_name: str, sim_time: float) -> None:
     print(json.dumps(out))
 
 
-def training_child(data: str | None, windows: int, epochs: int) -> None:
+def training_child(data: str | None, windows: int, epochs: int, precision: str) -> None:
     """Runs in the child: trains the CPM and prints one JSON line of times and the weights'
     fingerprint."""
     import numpy as np
@@ -112,7 +113,7 @@ def training_child(data: str | None, windows: int, epochs: int) -> None:
         for n in (windows, windows // 3):
             split += [rng.random((n, 20, 12), dtype=np.float32), rng.uniform(-0.3, 0.3, n),
                       rng.integers(1, 3, n)]
-    config = TrainingConfig(epochs=epochs, progress=False)
+    config = TrainingConfig(epochs=epochs, progress=False, precision=precision)
     wall, cpu = time.perf_counter(), time.process_time()
     result = train_cpm(*split, config=config)
     out = {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu}
@@ -128,7 +129,7 @@ def run_child(env_extra: dict, args) -> dict:
     env = dict(os.environ, **env_extra)
     if args.workload == "training":
         options = ["--workload", "training", "--windows", str(args.windows), "--epochs",
-                   str(args.epochs)] + (["--data", args.data] if args.data else [])
+                   str(args.epochs), "--precision", args.precision] + (["--data", args.data] if args.data else [])
     else:
         options = ["--object", args.object, "--system", args.system, "--sim-time",
                    str(args.sim_time)]
@@ -147,11 +148,13 @@ def main() -> None:
     parser.add_argument("--data", default=None, help="training: a dataset .npz (default: random)")
     parser.add_argument("--windows", type=int, default=60000, help="training windows")
     parser.add_argument("--epochs", type=int, default=6)
+    parser.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+                        help="training: the TrainingConfig.precision")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         if args.workload == "training":
-            training_child(args.data, args.windows, args.epochs)
+            training_child(args.data, args.windows, args.epochs, args.precision)
         else:
             child(args.object, args.system, args.sim_time)
         return
@@ -165,7 +168,7 @@ def main() -> None:
     base = {k: {m: statistics.median(r[k][m] for r in runs["glibc"]) for m in ("wall", "cpu")}
             for k in parts}
     if args.workload == "training":
-        print(f"train_cpm, {args.epochs} epochs on {args.windows} windows "
+        print(f"train_cpm in {args.precision}, {args.epochs} epochs on {args.windows} windows "
               f"({args.data or 'random'}), median of {args.repeats} (ratio = time / glibc's)")
         print(f"{'allocator':14s} {'wall s':>8s} {'ratio':>6s} {'cpu':>6s}")
     else:

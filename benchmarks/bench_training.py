@@ -3,7 +3,7 @@ model, in the same process.
 
     python benchmarks/bench_training.py [--data runs/repro/data/windows.npz] [--rounds 3]
         [--windows 30000] [--threads 2] [--batch-size 256] [--subsample 3] [--epochs 200]
-        [--network-processes 2] [--nan-fill-baseline]
+        [--network-processes 2] [--precision float32] [--nan-fill-baseline | --float32-baseline]
 
 Both recipes run `drake_push.perception.training.train_cpm` (CLE and CTE, and with
 `--network-processes 2` the CTE in a second process, `background_fit`) on the same training
@@ -13,7 +13,8 @@ epochs, both networks one after the other with 2 threads: 689 s for the paper da
 machine), run as the shipped model was, with deterministic mode's NaN fill of new tensors on
 (`torch.utils.deterministic.fill_uninitialized_memory`, which `enter_torch` turns off since
 2026-12-24; the bench checks the two give the same networks), and the candidate
-(`TrainingConfig()` with the options given). Each round times a run
+(`TrainingConfig()` with the options given; `--nan-fill-baseline` and `--float32-baseline`
+time it against itself with the fill on, or in float32, instead). Each round times a run
 of 1 and of 3 epochs: the difference over 2 is the cost of an epoch, the rest the run's fixed
 cost (starting a second process and handing it the windows). Printed: both for each recipe, the
 ratio, and the projected time of a full run (fixed + epochs × per epoch; early stopping only
@@ -118,19 +119,30 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=defaults.epochs)
     parser.add_argument("--network-processes", type=int, choices=(1, 2),
                         default=defaults.network_processes)
-    parser.add_argument("--nan-fill-baseline", action="store_true",
-                        help="time the candidate against itself with the NaN fill on, instead "
-                             "of against the shipped recipe (needs one process)")
+    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+                        default=defaults.precision)
+    baselines = parser.add_mutually_exclusive_group()
+    baselines.add_argument("--nan-fill-baseline", action="store_true",
+                           help="time the candidate against itself with the NaN fill on, "
+                                "instead of against the shipped recipe (needs one process)")
+    baselines.add_argument("--float32-baseline", action="store_true",
+                           help="time the candidate against itself in float32, instead of "
+                                "against the shipped recipe")
     args = parser.parse_args()
     new = dataclasses.replace(defaults, batch_size=args.batch_size, num_threads=args.threads,
                               epoch_subsample=args.subsample, epochs=args.epochs,
-                              network_processes=args.network_processes)
+                              network_processes=args.network_processes,
+                              precision=args.precision).validate()
     if args.nan_fill_baseline and training.per_network_config(new) is not None:
         parser.error("--nan-fill-baseline needs --network-processes 1 or --threads 1: a second "
                      "process fits its network without the fill")
     arrays = windows(args.data, args.windows)
-    recipes = {"nan fill" if args.nan_fill_baseline else "shipped":
-               new if args.nan_fill_baseline else OLD, "candidate": new}
+    if args.nan_fill_baseline:
+        recipes = {"nan fill": new, "candidate": new}
+    elif args.float32_baseline:
+        recipes = {"float32": dataclasses.replace(new, precision="float32"), "candidate": new}
+    else:
+        recipes = {"shipped": OLD, "candidate": new}
     baseline = next(iter(recipes))
     times = {name: [] for name in recipes}
     check = tuple(a[:2000] for a in arrays)  # also the warm-up
@@ -139,14 +151,16 @@ def main() -> None:
           "bit for bit the same with and without it")
     for _ in range(args.rounds):
         for name, config in recipes.items():
-            times[name].append(epoch_and_fixed_seconds(config, arrays, name == baseline))
+            fill = name in ("nan fill", "shipped")  # the shipped model was trained with it
+            times[name].append(epoch_and_fixed_seconds(config, arrays, fill))
     projected = {}
     for name, config in recipes.items():
         per_epoch = statistics.median(t[0] for t in times[name])
         fixed = statistics.median(t[1] for t in times[name])
         projected[name] = (per_epoch, fixed + config.epochs * per_epoch)
         print(f"{name:9s} batch {config.batch_size:4d}, every {config.epoch_subsample}. window, "
-              f"{config.num_threads} threads, {config.network_processes} process(es): "
+              f"{config.num_threads} threads, {config.network_processes} process(es), "
+              f"{config.precision}: "
               f"{per_epoch:6.2f} s per epoch of {len(arrays[0])} windows + {fixed:4.1f} s per "
               f"run, {config.epochs} epochs -> {projected[name][1]:7.1f} s at most")
     (old_epoch, old_run), (new_epoch, new_run) = projected[baseline], projected["candidate"]

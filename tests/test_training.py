@@ -23,6 +23,7 @@ from drake_push.perception.cpm_metrics import (
     contact_metrics,
     label_flicker_mask,
 )
+from drake_push.perception.fitting import bfloat16_supported
 from drake_push.perception.training import TrainingConfig, train_cpm, train_from_dataset
 from drake_push.sensing.descriptor import DescriptorConfig
 
@@ -161,6 +162,43 @@ def test_training_without_the_nan_fill_fits_the_networks_fitted_with_it(data, mo
         a, b = getattr(with_fill, net).state_dict(), getattr(without, net).state_dict()
         assert all(torch.isfinite(a[k]).all() and torch.equal(a[k], b[k]) for k in a)
     assert results[0].cle_history.val_loss == results[1].cle_history.val_loss
+
+
+needs_bfloat16 = pytest.mark.skipif(not bfloat16_supported(),
+                                    reason="this CPU has no AVX-512 BF16")
+
+
+@needs_bfloat16
+def test_bfloat16_training_converges_to_float32_networks_and_is_deterministic(data):
+    """precision='bfloat16' computes the training forward passes in bfloat16 (autocast): the
+    kept networks are float32, reach the float32 run's figures on a learnable dataset, are not
+    the float32 run's networks, and come out bit for bit the same in a second process."""
+    fp32 = train_cpm(*data, _config(num_threads=1))
+    runs = [train_cpm(*data, _config(num_threads=threads, network_processes=processes,
+                                     precision="bfloat16"))
+            for threads, processes in ((1, 1), (2, 2))]
+    m = runs[0].metrics
+    assert m["cle_rmse_m"] < 0.03 and m["cte_accuracy"] > 0.95, m
+    assert m["cle_rmse_m"] < 1.5 * fp32.metrics["cle_rmse_m"] + 0.005, (m, fp32.metrics)
+    assert runs[0].model.metadata["training"]["precision"] == "bfloat16"
+    for net in ("cle", "cte"):
+        bf, f32, beside = (getattr(r.model, net).state_dict() for r in (runs[0], fp32, runs[1]))
+        assert all(v.dtype == torch.float32 for v in bf.values())
+        assert not all(torch.equal(bf[k], f32[k]) for k in bf)
+        assert all(torch.equal(bf[k], beside[k]) for k in bf)
+    assert runs[0].cle_history.to_dict() == runs[1].cle_history.to_dict()
+    assert not torch.is_autocast_enabled("cpu")
+
+
+def test_bfloat16_needs_the_cpu_for_it(monkeypatch):
+    from drake_push.perception import fitting
+
+    with pytest.raises(ValueError, match="precision must be one of .* got 'float16'"):
+        TrainingConfig(precision="float16").validate()
+    monkeypatch.setattr(fitting, "bfloat16_supported", lambda: False)
+    with pytest.raises(ValueError, match="precision 'bfloat16' needs a CPU with AVX-512 BF16"):
+        TrainingConfig(precision="bfloat16").validate()
+    TrainingConfig(precision="float32").validate()
 
 
 def test_the_cte_fitted_in_a_second_process_is_the_one_fitted_here(data):
@@ -379,14 +417,17 @@ def test_train_command_arguments():
                                                 "--lr-schedule", "cosine",
                                                 "--lr-final-fraction", "0.05"]))
     assert (config.lr_schedule, config.lr_final_fraction) == ("cosine", 0.05)
+    assert training_config(parser.parse_args(["train", "--data", "d.npz", "--out", "m",
+                                              "--precision", "bfloat16"])).precision == "bfloat16"
     with pytest.raises(SystemExit):
         parser.parse_args(["train", "--data", "d.npz", "--out", "m", "--lr-schedule", "step"])
     # the parser repeats the choices (it must not import torch); they must be the config's
-    from drake_push.perception.fitting import CLE_WINDOWS, LR_SCHEDULES
+    from drake_push.perception.fitting import CLE_WINDOWS, LR_SCHEDULES, PRECISIONS
     from drake_push.perception.models import UNCERTAINTY_METHODS
 
     choices = {action.dest: tuple(action.choices)
                for action in train_parser._actions if action.choices is not None}
     assert choices["lr_schedule"] == LR_SCHEDULES
     assert choices["cle_windows"] == CLE_WINDOWS
+    assert choices["precision"] == PRECISIONS
     assert choices["uncertainty"] == tuple(UNCERTAINTY_METHODS)

@@ -2,7 +2,7 @@
 
     drake-push train --data data/contact.npz --out models/lidar [--descriptor lidar]
                      [--epochs 200] [--seed 0] [--batch-size 256] [--lr 1e-3] [--threads 2]
-                     [--subsample 3]
+                     [--subsample 3] [--precision float32]
                      [--system SYSTEM] [--no-progress]
 
 writes MODEL_DIR/cle.pt, cte.pt, model.json and training_curves.png and prints the validation
@@ -21,7 +21,8 @@ DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "lr_schedul
             "lr_final_fraction": 0.01, "num_threads": 2,
             "network_processes": 2, "epoch_subsample": 3,
             "cle_windows": "contact", "uncertainty": "none", "ensemble_size": 5,
-            "ensemble_member": "plain", "patience": 0, "sigma_floor": 0.0}
+            "ensemble_member": "plain", "patience": 0, "sigma_floor": 0.0,
+            "precision": "float32"}
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -68,6 +69,11 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                        default=defaults.lr_final_fraction,
                        help="the cosine schedule's last learning rate over --lr, in (0, 1] "
                             f"(default: {defaults.lr_final_fraction:g})")
+    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+                       default=defaults.precision,
+                       help="the training forward passes' arithmetic: bfloat16 (torch.autocast; "
+                            "the weights, Adam and the losses stay float32) needs a CPU with "
+                            f"AVX-512 BF16 (default: {defaults.precision})")
     parser.add_argument("--threads", type=non_negative_int, default=defaults.num_threads,
                        help="torch threads; a run is reproducible for a fixed count, 0 leaves "
                             f"torch's default (default: {defaults.num_threads})")
@@ -115,7 +121,8 @@ def training_config(args):
                           epoch_subsample=args.subsample, cle_windows=args.cle_windows,
                           uncertainty=args.uncertainty, ensemble_size=args.ensemble_size,
                           ensemble_member=args.ensemble_member, patience=args.patience,
-                          sigma_floor=args.sigma_floor, progress=not args.no_progress)
+                          sigma_floor=args.sigma_floor, precision=args.precision,
+                          progress=not args.no_progress)
 
 
 def cmd_train(args) -> int:

@@ -26,6 +26,7 @@ from torch import nn  # noqa: E402
 
 CLE_WINDOWS = ("contact", "all")
 LR_SCHEDULES = ("constant", "cosine")
+PRECISIONS = ("float32", "bfloat16")
 
 
 @dataclass
@@ -60,6 +61,11 @@ class TrainingConfig:
     an idle 2-core machine, and no several-fold slow-down when other work shares the cores, as
     a 2-thread process suffers; models/README.md "Training cost"); 1, or fewer than 2 threads:
     one after the other, in this process, with num_threads threads."""
+    precision: str = "float32"
+    """The training forward passes' arithmetic: 'float32', or 'bfloat16' (`torch.autocast`:
+    the LSTMs' and heads' products in bfloat16, the weights, the Adam state, the losses and
+    the validation passes in float32; needs a CPU with AVX-512 BF16, which
+    `bfloat16_supported` tells). The saved networks are float32 either way."""
     hidden_size: int = 32
     num_layers: int = 2
     cle_windows: str = "contact"
@@ -104,6 +110,10 @@ class TrainingConfig:
                 or not math.isfinite(self.lr) or self.lr <= 0:
             raise ValueError(f"TrainingConfig.lr must be a positive number, got {self.lr!r}")
         check_choice("TrainingConfig.lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        check_choice("TrainingConfig.precision", self.precision, PRECISIONS)
+        check(self.precision != "bfloat16" or bfloat16_supported(),
+              "TrainingConfig.precision 'bfloat16' needs a CPU with AVX-512 BF16, which this "
+              "one lacks; use 'float32'")
         fraction = self.lr_final_fraction
         check(is_real(fraction) and 0 < fraction <= 1,
               f"TrainingConfig.lr_final_fraction must be a number in (0, 1], got {fraction!r}")
@@ -133,6 +143,12 @@ class TrainingConfig:
             raise ValueError(f"TrainingConfig.nll_beta must be a number in [0, 1], got "
                              f"{beta!r}")
         return self
+
+
+def bfloat16_supported() -> bool:
+    """Whether this CPU computes bfloat16 products natively (AVX-512 BF16), as
+    precision='bfloat16' needs to be fast."""
+    return bool(torch.cpu._is_avx512_bf16_supported())
 
 
 def per_network_config(config: TrainingConfig) -> "TrainingConfig | None":
@@ -219,6 +235,7 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
     history = NetworkHistory()
     best_state, best = None, math.inf
     k = config.epoch_subsample
+    bfloat16 = config.precision == "bfloat16"
     X_val, y_val = X_val[::k], y_val[::k]
     bar = None
     if config.progress:
@@ -240,7 +257,9 @@ def fit_network(net: nn.Module, loss_fn, X_train, y_train, X_val, y_val, config:
             for start in range(0, n, config.batch_size):
                 index = order[start:start + config.batch_size]
                 optimizer.zero_grad()
-                loss = loss_fn(net(X_train[index]), y_train[index])
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
+                    out = net(X_train[index])
+                loss = loss_fn(out.float(), y_train[index])
                 loss.backward()
                 optimizer.step()
                 total += float(loss.detach()) * len(index)

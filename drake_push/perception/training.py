@@ -184,6 +184,8 @@ def train_cpm(X_train, l_train, type_train, X_val, l_val, type_val,
                             cle_loss="Gaussian NLL (mean, log variance) on min-max scaled l")
     elif config.patience:
         settings["patience"] = config.patience
+    if config.precision != "float32":
+        settings["precision"] = config.precision
     if config.lr_schedule != "constant":
         settings.update(lr_schedule=config.lr_schedule,
                         lr_final_fraction=config.lr_final_fraction)
