@@ -4,7 +4,8 @@ against the defaults (10 ms, polygons), in one process (`world.plant.time_step`,
 
 For each paper object, the default and the candidate each push towards (2, 2) for SIM_TIME
 seconds: the plant alone, driven by the loop's own recorded command (`bench_closed_loop.py`),
-and the whole loop of `--system` (the skin-driven `tactile` by default, or a system YAML file).
+and the whole loop of `--system` (the skin-driven `tactile` by default, or a system YAML file;
+`--baseline-system` gives the default another system).
 Runs alternate between the two and the median CPU time of each is kept, so machine noise hits
 both alike. Printed per object: the real-time factors by CPU time, the ratio candidate / default
 (below 1: the candidate is cheaper), and how far apart the loops leave the object (the pushes'
@@ -13,6 +14,7 @@ agreement).
     python benchmarks/bench_time_step.py [--time-step 0.02] [--representation polygon]
         [--system tactile] [--sim-time 60] [--repeats 2]
     python benchmarks/bench_time_step.py --time-step 0.01 --representation triangle
+    python benchmarks/bench_time_step.py --system tactile_fast --baseline-system tactile
 """
 
 import argparse
@@ -45,6 +47,10 @@ def main() -> None:
                         help="the candidate's contact-surface representation")
     parser.add_argument("--system", default="tactile",
                         help="the loop's shipped system or a system YAML file")
+    parser.add_argument("--baseline-system", default=None,
+                        help="the default's system, if not --system's (e.g. --system "
+                             "tactile_fast --baseline-system tactile: the fast plant against "
+                             "the default one)")
     parser.add_argument("--sim-time", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
@@ -53,18 +59,21 @@ def main() -> None:
         with_plant(SystemConfig(), *settings[1]).world.validate()
     except ValueError as error:
         parser.error(f"--time-step: {error}")
-    if settings[0] == settings[1]:
+    systems = (args.baseline_system or args.system, args.system)
+    if settings[0] == settings[1] and systems[0] == systems[1]:
         parser.error(f"the candidate (--time-step {args.time_step}, --representation "
                      f"{args.representation}) is the default; change one of them")
     print("load average (1, 5, 15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"{args.system}, {args.sim_time:g} s per push, default / candidate: "
-          + " / ".join(f"{step:g} s with {surface}s" for step, surface in settings)
+    print(f"{args.sim_time:g} s per push, default / candidate: "
+          + " / ".join(f"{system} at {step:g} s with {surface}s"
+                       for system, (step, surface) in zip(systems, settings))
           + f", {args.repeats} runs of each, in turn; RTF by CPU time")
     print(f"{'object':16s} {'plant RTF':>15s} {'ratio':>7s} {'loop RTF':>15s} {'ratio':>7s} "
           f"{'objects apart at the end':>25s}")
     for name in OBJECTS:
-        base = configure(load_system_config(args.system), name, "mu1")
-        configs = {setting: with_plant(base, *setting) for setting in settings}
+        configs = {setting: with_plant(configure(load_system_config(system), name, "mu1"),
+                                       *setting)
+                   for system, setting in zip(systems, settings)}
         commands = {setting: recorded_command(configs[setting], args.sim_time)
                     for setting in settings}
         cpu = {(setting, what): [] for setting in settings for what in ("plant", "loop")}

@@ -31,6 +31,13 @@ def test_shipped_systems_load():
                                      realign_min_distance=0.0)) == repr(tactile.rps))
     assert repr(dataclasses.replace(family, rps=tactile.rps, description="")) == repr(
         dataclasses.replace(tactile, description=""))
+    # The fast plant: only the step and the bumper differ from the tactile defaults.
+    fast = load_system_config("tactile_fast")
+    assert (fast.world.plant.time_step, fast.world.bumper_compliance) == (0.02, "rigid")
+    fast.world.plant.time_step = tactile.world.plant.time_step
+    assert repr(dataclasses.replace(fast, description="", world=dataclasses.replace(
+        fast.world, bumper_compliance="compliant"))) == repr(
+        dataclasses.replace(tactile, description=""))
 
 
 def test_unknown_yaml_key_is_named(tmp_path):

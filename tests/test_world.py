@@ -1,3 +1,4 @@
+import dataclasses
 import math
 import subprocess
 import sys
@@ -16,6 +17,7 @@ from drake_push.sim.world import (
     friction_pair,
     solve_friction,
 )
+from drake_push.station.config import load_system_config
 from sim_helpers import constant_push
 
 GRAVITY = 9.81
@@ -102,19 +104,26 @@ def test_push_force_is_mu_m_g(name, bumper):
     assert np.max(np.abs(forces - expected)) < 0.1 * expected
 
 
-@pytest.mark.parametrize("field, value", [("time_step", 0.02),
-                                          ("contact_surface_representation", "triangle")])
+@pytest.mark.parametrize("setting", ["time_step 0.02", "triangle surfaces", "tactile_fast"])
 @pytest.mark.parametrize("name, object_name", [("mu1", "box"), ("mu2", "box"),
                                                ("mu1", "cylinder")])
-def test_push_force_is_mu_m_g_with_another_plant_setting(field, value, name, object_name):
+def test_push_force_is_mu_m_g_with_another_plant_setting(setting, name, object_name):
     """The opt-in plant settings (docs/results/README.md: "A 20 ms plant step", "Triangle
-    contact surfaces") keep the quasi-static push force μ·m·g of a constant-speed push, and the
-    skin's reading of it: the box's face a centred line, the cylinder a centred point. With
-    triangles the contact surfaces are triangle meshes, which the skin reads as it reads
-    polygons."""
+    contact surfaces", and both of systems/tactile_fast.yaml's: a 20 ms step and a rigid bumper)
+    keep the quasi-static push force μ·m·g of a constant-speed push, and the skin's reading of
+    it: the box's face a centred line, the cylinder a centred point. With triangles the contact
+    surfaces are triangle meshes, which the skin reads as it reads polygons."""
     pair = FRICTION_SETS[name]
-    world_config = WorldConfig(object=object_name, friction=pair)
-    setattr(world_config.plant, field, value)
+    if setting == "tactile_fast":
+        world_config = dataclasses.replace(load_system_config("tactile_fast").world,
+                                           object=object_name, friction=pair)
+        assert (world_config.plant.time_step, world_config.bumper_compliance) == (0.02, "rigid")
+    else:
+        world_config = WorldConfig(object=object_name, friction=pair)
+        if setting == "time_step 0.02":
+            world_config.plant.time_step = 0.02
+        else:
+            world_config.plant.contact_surface_representation = "triangle"
     simulator, world, skin = constant_push(world_config)
     assert world.plant.time_step() == world_config.plant.time_step
     assert WorldConfig().plant.time_step == 0.01  # the default's own config is untouched
@@ -123,7 +132,7 @@ def test_push_force_is_mu_m_g_with_another_plant_setting(field, value, name, obj
         world.plant.GetMyContextFromRoot(simulator.get_context()))
     surfaces = [results.hydroelastic_contact_info(i).contact_surface()
                 for i in range(results.num_hydroelastic_contacts())]
-    assert surfaces and all(surface.is_triangle() == (value == "triangle")
+    assert surfaces and all(surface.is_triangle() == (setting == "triangle surfaces")
                             for surface in surfaces)
     expected = pair.object_ground * world.object_mass * GRAVITY
     assert np.mean(forces) == pytest.approx(expected, rel=0.01)
