@@ -44,6 +44,9 @@ def test_reproduce_overrides_reach_every_trial_and_are_checked_first(tmp_path):
         reproduce(tmp_path / "r", quick=True, progress=False,
                   overrides=[("sensors.lidar.backend", "optix")])
     assert not (tmp_path / "r").exists()
+    with pytest.raises(ValueError, match="precision must be one of .* got 'float16'"):
+        reproduce(tmp_path / "r", quick=True, progress=False, precision="float16")
+    assert not (tmp_path / "r").exists()
 
 
 def test_evaluate_refuses_a_model_for_the_skin_and_an_unknown_campaign(tmp_path):

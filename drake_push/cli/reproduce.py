@@ -62,6 +62,10 @@ def register(subparsers) -> None:
     reproduce_parser.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
                                   help="set a SystemConfig field in every trial of every step, "
                                        "e.g. sensors.lidar.backend=raycast (repeatable)")
+    reproduce_parser.add_argument("--precision", choices=("float32", "bfloat16"),
+                                  default="float32",
+                                  help="the training step's arithmetic (drake-push train "
+                                       "--precision; default: float32)")
     reproduce_parser.set_defaults(func=cmd_reproduce)
 
 
@@ -85,6 +89,7 @@ def cmd_report(args) -> int:
 def cmd_reproduce(args) -> int:
     log = reproduce(args.out, args.quick, args.executor, args.workers,
                     progress=not args.no_progress,
-                    overrides=[parse_override(text) for text in args.override])
+                    overrides=[parse_override(text) for text in args.override],
+                    precision=args.precision)
     print(f"reproduced in {log['total_s']:.0f} s: {args.out / 'report' / 'report.md'}")
     return 0

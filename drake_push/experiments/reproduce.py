@@ -101,15 +101,19 @@ def make_plan(quick: bool = False, overrides=()) -> ReproducePlan:
 
 
 def reproduce(out, quick: bool = False, executor_name: str = "process",
-              workers: int | None = None, progress: bool = True, overrides=()) -> dict:
+              workers: int | None = None, progress: bool = True, overrides=(),
+              precision: str = "float32") -> dict:
     """Runs (or resumes) the whole pipeline into the folder `out`, `overrides` in every trial
-    (checked before anything runs: a bad one is a ValueError naming the trial); returns
-    reproduce.json's content (per-step wall times in s)."""
+    (checked before anything runs: a bad one is a ValueError naming the trial), the CPM
+    trained in `precision` (`TrainingConfig.precision`); returns reproduce.json's content
+    (per-step wall times in s)."""
     # lazy: training imports torch (≈ 1 s); the other commands of the CLI import this module
     from drake_push.perception.training import TrainingConfig, train_from_dataset
 
     overrides = tuple(overrides)
     plan = make_plan(quick, overrides)
+    training = TrainingConfig(epochs=plan.epochs, progress=progress,
+                              precision=precision).validate()
     if overrides:
         check_specs([*plan.train_specs, *plan.val_specs,
                      *(s for specs in plan.eval_specs.values() for s in specs)])
@@ -120,6 +124,8 @@ def reproduce(out, quick: bool = False, executor_name: str = "process",
            "machine": machine_info(), "steps": {}}
     if overrides:
         log["overrides"] = [[path, value] for path, value in overrides]
+    if precision != "float32":
+        log["precision"] = precision
     if log_path.is_file():
         try:
             log["steps"] = json.loads(log_path.read_text()).get("steps", {})
@@ -150,8 +156,7 @@ def reproduce(out, quick: bool = False, executor_name: str = "process",
                                               windows))
     model_dir = out / "model"
     if not (model_dir / "model.json").is_file():
-        config = TrainingConfig(epochs=plan.epochs, progress=progress)
-        step("train", lambda: train_from_dataset(windows, model_dir, "lidar", config))
+        step("train", lambda: train_from_dataset(windows, model_dir, "lidar", training))
     folders = [data / "paper-train"]
     for condition, system, campaign in EVALUATED:
         folder = out / "eval" / condition.lower().replace(" ", "-")
