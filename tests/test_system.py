@@ -38,6 +38,16 @@ def test_shipped_systems_load():
     assert repr(dataclasses.replace(fast, description="", world=dataclasses.replace(
         fast.world, bumper_compliance="compliant"))) == repr(
         dataclasses.replace(tactile, description=""))
+    # The model-free LiDAR robot on the same plant, with cast beams.
+    geometric_fast = load_system_config("lidar_geometric_fast")
+    geometric = load_system_config("lidar_geometric_delivery")
+    assert geometric_fast.sensors.lidar.backend == "raycast"
+    assert repr(geometric_fast.world) == repr(load_system_config("tactile_fast").world)
+    rendered = dataclasses.replace(geometric_fast.sensors.lidar, backend="render")
+    assert repr(dataclasses.replace(
+        geometric_fast, description="", world=geometric.world,
+        sensors=dataclasses.replace(geometric_fast.sensors, lidar=rendered))) == repr(
+        dataclasses.replace(geometric, description=""))
 
 
 def test_unknown_yaml_key_is_named(tmp_path):
