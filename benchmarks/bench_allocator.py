@@ -40,6 +40,7 @@ import sys
 import time
 
 from drake_push.allocator import ALLOCATOR_VARIABLE
+from drake_push.cli.train import PRECISIONS
 
 LIBRARY_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64",
                 "/usr/lib", "/usr/local/lib")
@@ -148,7 +149,7 @@ def main() -> None:
     parser.add_argument("--data", default=None, help="training: a dataset .npz (default: random)")
     parser.add_argument("--windows", type=int, default=60000, help="training windows")
     parser.add_argument("--epochs", type=int, default=6)
-    parser.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+    parser.add_argument("--precision", choices=PRECISIONS, default="float32",
                         help="training: the TrainingConfig.precision")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()

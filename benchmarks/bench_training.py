@@ -32,6 +32,7 @@ import numpy as np
 
 from drake_push.perception import training
 from drake_push.perception.dataset import load_dataset
+from drake_push.perception.fitting import PRECISIONS
 from drake_push.perception.training import TrainingConfig, train_cpm
 
 import torch  # noqa: E402  (after pydrake, which drake_push.perception.training imports)
@@ -119,7 +120,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=defaults.epochs)
     parser.add_argument("--network-processes", type=int, choices=(1, 2),
                         default=defaults.network_processes)
-    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+    parser.add_argument("--precision", choices=PRECISIONS,
                         default=defaults.precision)
     baselines = parser.add_mutually_exclusive_group()
     baselines.add_argument("--nan-fill-baseline", action="store_true",

@@ -12,6 +12,7 @@
 from pathlib import Path
 
 from drake_push.arguments import add_campaign_run_arguments, positive_int, run_overrides
+from drake_push.cli.train import PRECISIONS
 from drake_push.experiments.evaluate import EVALUATION_FILE, evaluate
 from drake_push.experiments.executors import EXECUTORS, make_executor
 from drake_push.experiments.paper import PRESETS
@@ -62,7 +63,7 @@ def register(subparsers) -> None:
     reproduce_parser.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
                                   help="set a SystemConfig field in every trial of every step, "
                                        "e.g. sensors.lidar.backend=raycast (repeatable)")
-    reproduce_parser.add_argument("--precision", choices=("float32", "bfloat16"),
+    reproduce_parser.add_argument("--precision", choices=PRECISIONS,
                                   default="float32",
                                   help="the training step's arithmetic (drake-push train "
                                        "--precision; default: float32)")

@@ -23,6 +23,8 @@ DEFAULTS = {"epochs": 200, "seed": 0, "batch_size": 256, "lr": 1e-3, "lr_schedul
             "cle_windows": "contact", "uncertainty": "none", "ensemble_size": 5,
             "ensemble_member": "plain", "patience": 0, "sigma_floor": 0.0,
             "precision": "float32"}
+PRECISIONS = ("float32", "bfloat16")
+"""TrainingConfig.precision's choices, repeated for the same reason (tests/test_training.py)."""
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -69,7 +71,7 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                        default=defaults.lr_final_fraction,
                        help="the cosine schedule's last learning rate over --lr, in (0, 1] "
                             f"(default: {defaults.lr_final_fraction:g})")
-    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+    parser.add_argument("--precision", choices=PRECISIONS,
                        default=defaults.precision,
                        help="the training forward passes' arithmetic: bfloat16 (torch.autocast; "
                             "the weights, Adam and the losses stay float32) needs a CPU with "
