@@ -16,6 +16,7 @@ system is the tactile RPS with the sensors recorded beside it), so it is not sim
 5 training epochs) in a few minutes; the tests run it. `--override PATH=VALUE` sets a
 SystemConfig field in every trial of every step (e.g. `sensors.lidar.backend=raycast`: the whole
 pipeline with the cast LiDAR); without it the paper's pipeline runs exactly as shipped.
+`--precision bfloat16` trains the CPM with bfloat16 forward passes (`TrainingConfig.precision`).
 """
 
 import dataclasses
