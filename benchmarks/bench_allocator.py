@@ -130,7 +130,8 @@ def run_child(env_extra: dict, args) -> dict:
     env = dict(os.environ, **env_extra)
     if args.workload == "training":
         options = ["--workload", "training", "--windows", str(args.windows), "--epochs",
-                   str(args.epochs), "--precision", args.precision] + (["--data", args.data] if args.data else [])
+                   str(args.epochs), "--precision", args.precision]
+        options += ["--data", args.data] if args.data else []
     else:
         options = ["--object", args.object, "--system", args.system, "--sim-time",
                    str(args.sim_time)]

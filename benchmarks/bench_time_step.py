@@ -71,26 +71,25 @@ def main() -> None:
     print(f"{'object':16s} {'plant RTF':>15s} {'ratio':>7s} {'loop RTF':>15s} {'ratio':>7s} "
           f"{'objects apart at the end':>25s}")
     for name in OBJECTS:
-        configs = {setting: with_plant(configure(load_system_config(system), name, "mu1"),
-                                       *setting)
-                   for system, setting in zip(systems, settings)}
-        commands = {setting: recorded_command(configs[setting], args.sim_time)
-                    for setting in settings}
-        cpu = {(setting, what): [] for setting in settings for what in ("plant", "loop")}
+        runs = (0, 1)  # the default, the candidate (the same plant setting if the systems differ)
+        configs = [with_plant(configure(load_system_config(system), name, "mu1"), *setting)
+                   for system, setting in zip(systems, settings)]
+        commands = [recorded_command(config, args.sim_time) for config in configs]
+        cpu = {(run, what): [] for run in runs for what in ("plant", "loop")}
         ends = {}
         for _ in range(args.repeats):
-            for setting in settings:
-                cpu[setting, "plant"].append(timed(plant_alone, configs[setting],
-                                                   commands[setting], args.sim_time)[1])
-                _, seconds, ends[setting] = timed_push(configs[setting], args.sim_time)
-                cpu[setting, "loop"].append(seconds)
+            for run in runs:
+                cpu[run, "plant"].append(timed(plant_alone, configs[run], commands[run],
+                                               args.sim_time)[1])
+                _, seconds, ends[run] = timed_push(configs[run], args.sim_time)
+                cpu[run, "loop"].append(seconds)
         median = {key: statistics.median(values) for key, values in cpu.items()}
         line = f"{name:16s}"
         for what in ("plant", "loop"):
-            default, candidate = median[settings[0], what], median[settings[1], what]
+            default, candidate = median[0, what], median[1, what]
             line += (f" {args.sim_time / default:6.1f} / {args.sim_time / candidate:5.1f}"
                      f" {candidate / default:6.2f}x")
-        apart = np.linalg.norm(ends[settings[0]][:2] - ends[settings[1]][:2])
+        apart = np.linalg.norm(ends[0][:2] - ends[1][:2])
         print(f"{line} {100 * apart:22.2f} cm")
 
 
