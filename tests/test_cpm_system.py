@@ -13,6 +13,7 @@ from drake_push.control.rps import ReactivePushingController, RpsMode
 from drake_push.perception.checkpoint import save_cpm
 from drake_push.perception.cpm_system import (
     ContactPerceptionModule,
+    cpm_step,
     push_descriptor,
     warmup_window,
 )
@@ -67,6 +68,15 @@ def direct(model: CpmModel, window: np.ndarray):
     return np.array([kind, l]), torch.softmax(logits, 0).numpy()
 
 
+def assert_is_the_networks(contact, probabilities, expected):
+    """The System's estimate is `direct`'s (torch) to float32 rounding: the same type, l within
+    1e-6 m, the probabilities within 1e-6 (it runs the networks in numpy: WindowNetworks)."""
+    expected_contact, expected_p = expected
+    assert contact[0] == expected_contact[0]
+    assert abs(contact[1] - expected_contact[1]) <= 1e-6
+    assert np.allclose(probabilities, expected_p, rtol=0, atol=1e-6)
+
+
 def step_through(cpm, descriptors):
     """Feeds `descriptors` one per periodic update; yields (k, context) after each."""
     context = cpm.CreateDefaultContext()
@@ -76,7 +86,7 @@ def step_through(cpm, descriptors):
         yield k, context
 
 
-def test_outputs_are_exactly_the_networks_and_none_before_20():
+def test_outputs_are_the_networks_and_none_before_20():
     model = make_model()
     cpm = ContactPerceptionModule(model, DescriptorConfig())
     assert cpm.get_descriptor_input_port().size() == 12
@@ -93,9 +103,8 @@ def test_outputs_are_exactly_the_networks_and_none_before_20():
         if k < 19:
             assert contact.tolist() == [0.0, 0.0] and probabilities.tolist() == [1.0, 0.0, 0.0]
             continue
-        expected_contact, expected_p = direct(model, data[k - 19:k + 1])
-        assert np.array_equal(contact, expected_contact), k
-        assert np.allclose(probabilities, expected_p, rtol=0, atol=1e-12)
+        assert_is_the_networks(contact, probabilities, direct(model, data[k - 19:k + 1]))
+        assert np.array_equal(contact, cpm_step(model, window, count, "none", cpm.networks)[0])
 
     # type none: l is exactly 0 whatever the CLE says (here l̂ = +0.24 m)
     silent = ContactPerceptionModule(constant_model(kind=0, scaled_l=0.9))
@@ -113,10 +122,9 @@ def test_pad_warmup_runs_the_networks_on_the_padded_window():
         padded = np.vstack([np.repeat(data[:1], 19 - min(k, 19), axis=0),
                             data[max(0, k - 19):k + 1]])
         assert padded.shape == (20, 12)
-        expected_contact, expected_p = direct(model, padded)
-        assert np.array_equal(cpm.get_contact_output_port().Eval(context), expected_contact), k
-        assert np.allclose(cpm.get_contact_probabilities_output_port().Eval(context), expected_p,
-                           atol=1e-12)
+        assert_is_the_networks(cpm.get_contact_output_port().Eval(context),
+                               cpm.get_contact_probabilities_output_port().Eval(context),
+                               direct(model, padded))
 
 
 def test_window_math():
@@ -153,8 +161,9 @@ def test_periodic_update_in_a_simulated_diagram_samples_at_its_offset():
     context = cpm.GetMyContextFromRoot(simulator.get_context())
     window, count = cpm.get_window(context)
     assert count == 20 and np.array_equal(window, data[6:26])
-    expected_contact, _ = direct(model, data[6:26])
-    assert np.array_equal(cpm.get_contact_output_port().Eval(context), expected_contact)
+    assert_is_the_networks(cpm.get_contact_output_port().Eval(context),
+                           cpm.get_contact_probabilities_output_port().Eval(context),
+                           direct(model, data[6:26]))
 
 
 def test_contact_port_drives_the_rps_controller():
@@ -208,10 +217,33 @@ def test_descriptor_mismatch_and_bad_parameters_are_refused(tmp_path):
     data = stream(20)
     for _, context in step_through(cpm, data):
         pass
-    assert np.array_equal(cpm.get_contact_output_port().Eval(context), direct(model, data)[0])
+    assert_is_the_networks(cpm.get_contact_output_port().Eval(context),
+                           cpm.get_contact_probabilities_output_port().Eval(context),
+                           direct(model, data))
 
 
-def test_inference_runs_on_one_torch_thread_and_restores_the_count(monkeypatch):
+def test_the_update_runs_the_networks_in_numpy_without_torch(monkeypatch):
+    """The System's networks are its WindowNetworks: with every torch network refusing to
+    run, the updates still give the networks' estimates."""
+    model = make_model(2)
+    expected = direct(model, stream(20, seed=7))
+    cpm = ContactPerceptionModule(model)
+    assert cpm.networks is not None
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the System called a torch network")
+
+    for net in (model.cte, model.cle):
+        monkeypatch.setattr(net, "forward", refuse)
+    for _, context in step_through(cpm, stream(20, seed=7)):
+        pass
+    assert_is_the_networks(cpm.get_contact_output_port().Eval(context),
+                           cpm.get_contact_probabilities_output_port().Eval(context), expected)
+
+
+def test_torch_inference_runs_on_one_torch_thread_and_restores_the_count(monkeypatch):
+    """Where the networks cannot run in numpy (`networks` None), each update runs them in torch
+    on one thread and restores the count."""
     import drake_push.perception.cpm_system as cpm_module
 
     seen = []
@@ -225,7 +257,9 @@ def test_inference_runs_on_one_torch_thread_and_restores_the_count(monkeypatch):
     threads = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        list(step_through(ContactPerceptionModule(make_model()), stream(3)))
+        cpm = ContactPerceptionModule(make_model())
+        cpm.networks = None
+        list(step_through(cpm, stream(3)))
         assert seen == [1, 1, 1]
         assert torch.get_num_threads() == 2
     finally:

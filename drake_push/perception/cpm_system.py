@@ -11,7 +11,8 @@ The math lives in plain functions beside the System: `push_descriptor` (the wind
 networks, argmax, unscale, σ_l: `drake_push.perception.models.predict_with_uncertainty`).
 
 Timing: one periodic discrete update (`period`, `offset`) samples the `descriptor` input,
-pushes it into the window and runs both networks (torch eager, no_grad, ≈ 0.3 ms). Drake
+pushes it into the window and runs both networks (in numpy, `WindowNetworks`: ≈ 0.5 ms between
+a simulation's steps, where torch took ≈ 1.2 ms; benchmarks/bench_cpm_step.py). Drake
 evaluates simultaneous discrete updates from the state *before* the event, so give the CPM an
 offset after the instant the descriptor System publishes its new descriptor and before the
 controller's update (e.g. descriptor ready at 0.09 s + k·0.1 s, controller at k·0.1 s: offset
@@ -37,6 +38,7 @@ from drake_push.perception.window import (  # noqa: F401  (the window math, re-e
     push_descriptor,
     warmup_window,
 )
+from drake_push.perception.window_networks import WindowNetworks
 from drake_push.validation import check_choice
 
 
@@ -57,11 +59,12 @@ def single_torch_thread():
             torch.set_num_threads(threads)
 
 
-def cpm_step(model: CpmModel, window: np.ndarray, count: int,
-             warmup: str = "none") -> tuple[np.ndarray, np.ndarray, float]:
+def cpm_step(model: CpmModel, window: np.ndarray, count: int, warmup: str = "none",
+             networks: WindowNetworks | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """contact [type, l] (type as a float, l in m, 0 for none), the CTE's softmax
     probabilities (3,) and σ_l (m; NaN for a model without uncertainty) for a (T, S) window
-    holding `count` real descriptors (newest last).
+    holding `count` real descriptors (newest last); the networks in torch, or in numpy with
+    `networks` (the model's `WindowNetworks`, as the System runs them).
 
     Before the window is full: warmup 'none' gives `no_contact_estimate()` and σ_l NaN (no
     estimate was made); 'pad' runs the networks on `warmup_window` (needs count >= 1).
@@ -69,7 +72,8 @@ def cpm_step(model: CpmModel, window: np.ndarray, count: int,
     T = model.descriptor.window
     if count >= T or (warmup == "pad" and count >= 1):
         window = window if count >= T else warmup_window(window, count)
-        contact, probabilities, _, sigma = predict_with_uncertainty(model, window)
+        contact, probabilities, _, sigma = predict_with_uncertainty(model, window,
+                                                                    networks=networks)
         return contact, probabilities, float(sigma)
     return (*no_contact_estimate(), math.nan)
 
@@ -134,6 +138,8 @@ class ContactPerceptionModule(LeafSystem):
         if problem is not None:
             raise DescriptorMismatchError(f"the CPM model does not fit this system: {problem}")
         self.model = model
+        self.networks = WindowNetworks.of_model(model)
+        """The networks in numpy (`WindowNetworks`; None: torch) that each update runs."""
         self.SENSOR_OUTPUT = "end_x" if model.descriptor.feature == "end_x" else "descriptor"
         self.period = float(period)
         self.offset = float(offset)
@@ -192,8 +198,12 @@ class ContactPerceptionModule(LeafSystem):
     def _update(self, context, discrete_state):
         window, count = self.get_window(context)
         window, count = push_descriptor(window, count, self._descriptor_input.Eval(context))
-        with single_torch_thread():
-            contact, probabilities, sigma = cpm_step(self.model, window, count, self.warmup)
+        if self.networks is not None:
+            contact, probabilities, sigma = cpm_step(self.model, window, count, self.warmup,
+                                                     self.networks)
+        else:
+            with single_torch_thread():
+                contact, probabilities, sigma = cpm_step(self.model, window, count, self.warmup)
         discrete_state.get_mutable_vector(self._window_state).SetFromVector(window.ravel())
         discrete_state.get_mutable_vector(self._count_state).SetFromVector([float(count)])
         discrete_state.get_mutable_vector(self._contact_state).SetFromVector(contact)

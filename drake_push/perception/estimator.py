@@ -41,6 +41,7 @@ from drake_push.perception.cpm_system import cpm_step, single_torch_thread
 from drake_push.perception.models import CpmModel, DescriptorMismatchError, \
     descriptor_mismatch, predict_with_uncertainty
 from drake_push.perception.window import WARMUPS, push_descriptor
+from drake_push.perception.window_networks import WindowNetworks
 from drake_push.sensing.descriptor import (
     DescriptorConfig,
     edge_descriptor,
@@ -139,6 +140,8 @@ class ContactEstimator:
         if problem is not None:
             raise DescriptorMismatchError(f"the CPM model does not fit this descriptor: {problem}")
         self.model = model
+        self.networks = WindowNetworks.of_model(model)
+        """The System's numpy networks (None: torch), which one window at a time runs on."""
         self.kind = kind
         self.descriptor_config = model.descriptor.descriptor_config()
         self.warmup = warmup
@@ -203,10 +206,10 @@ class ContactEstimator:
     def step_descriptors(self, times, descriptors) -> list[Tick]:
         """Feeds frames' descriptors (S norms, m) taken at `times` (s), in order; returns their
         ticks. The networks run once on all the ticks' full windows: on one window exactly as
-        `cpm_step` runs them (`predict_with_uncertainty`, which also gives sigma), on many
-        batched (~15x less time per tick on one core for a whole recording; l then differs
-        from the one-window result by float32 rounding, ~1e-7 m). Warm-up ticks (a window not
-        yet full) are `cpm_step`'s."""
+        the System's `cpm_step` runs them (`predict_with_uncertainty` with the numpy
+        `WindowNetworks`, which also gives sigma), on many batched in torch (~15x less time
+        per tick on one core for a whole recording; l then differs from the one-window result
+        by float32 rounding, below 1e-6 m). Warm-up ticks (a window not yet full) are `cpm_step`'s."""
         plan = []
         for t, descriptor in zip(times, descriptors):
             for tick_t, frame_t, d, held in self._assign(t, descriptor):
@@ -219,7 +222,8 @@ class ContactEstimator:
             if full:
                 windows = np.stack([plan[i][4] for i in full])
                 contact, probabilities, _, sigma = predict_with_uncertainty(
-                    self.model, windows[0] if len(full) == 1 else windows)
+                    self.model, windows[0] if len(full) == 1 else windows,
+                    networks=self.networks if len(full) == 1 else None)
                 contact, probabilities, sigma = (np.atleast_2d(contact),
                                                  np.atleast_2d(probabilities),
                                                  np.atleast_1d(sigma))
@@ -227,7 +231,8 @@ class ContactEstimator:
                            for n, i in enumerate(full)}
             for i, row in enumerate(plan):
                 if i not in outputs:
-                    outputs[i] = cpm_step(self.model, row[4], row[5], self.warmup)
+                    outputs[i] = cpm_step(self.model, row[4], row[5], self.warmup,
+                                          self.networks)
         ticks = []
         for i, (tick_t, frame_t, d, held, _, _) in enumerate(plan):
             contact, probabilities, sigma = outputs[i]

@@ -358,7 +358,7 @@ def sigma_scales(contact_type, scale: float, by_type: dict) -> np.ndarray:
     return factors
 
 
-def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
+def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096, networks=None):
     """Raw windows (N, T, S) or one window (T, S) (m, oldest first) -> (contact [type, l]
     (N, 2), probabilities (N, 3), raw l̂ (N,) in m before zeroing for type none, σ_l (N,) in m);
     one window gives the leading axis dropped.
@@ -369,12 +369,13 @@ def predict_with_uncertainty(model: CpmModel, windows, batch_size: int = 4096):
     (`sigma_scales`: `model.sigma_scale`, or the factor of its estimated type), with
     `model.sigma_floor` added in quadrature. σ_l describes l̂ also where the type is none. It
     is NaN for a model without uncertainty ('none'); a non-finite σ_l from the networks (an
-    overflowing log-variance) is returned as it is, never replaced. T and S must be the model's (`model.descriptor.window`,
-    `.S`) and every value finite, else ValueError. Runs every network under torch.no_grad.
-    """
+    overflowing log-variance) is returned as it is, never replaced. T and S must be the model's
+    and every value finite, else ValueError. Runs every network under torch.no_grad, or with
+    `networks` (the model's `WindowNetworks`) in numpy, to float32 rounding (the System's path)."""
     windows, single = _checked_windows(model, windows)
     scaled = scale_windows(windows, model.input_scaler)
-    logits, means, variances = _network_outputs(model, scaled, batch_size)
+    logits, means, variances = (_network_outputs(model, scaled, batch_size) if networks is None
+                                else networks.network_outputs(scaled))
     plain = model.uncertainty == "none"
     l_scaled, variance = (means[0], None) if plain else mixture_moments(means, variances)
     contact, probabilities = contact_from_outputs(logits, l_scaled, model.l_scaler)
