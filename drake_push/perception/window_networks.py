@@ -4,7 +4,7 @@ update.
 `ContactPerceptionModule` asks its networks for one (T, S) window every 0.1 s. Through torch
 that is one `nn.LSTM` call per network (the CTE and every CLE), each paying torch's per-call
 overhead, which inside a simulation (cold caches between updates) is several times what a loop
-of calls shows: about 1.1-1.4 ms per update of the LiDAR loop, a fifth of its time
+of calls shows: about 1.1-1.5 ms per update of the LiDAR loop, a fifth of its time
 (benchmarks/bench_cpm_step.py). `WindowNetworks` computes the same networks in numpy:
 
 - the networks side by side (`fused_layers`): one LSTM whose hidden state is the
@@ -13,12 +13,12 @@ of calls shows: about 1.1-1.4 ms per update of the LiDAR loop, a fifth of its ti
 - the layers side by side (a wavefront): at step k layer j takes its time k - j, so every
   layer advances in the same matrix product, T + L - 1 products for L layers instead of L · T.
 
-It computes in float32, as torch does, with the sums in another order: on the shipped models
-it lies as far from the networks run in float64 as torch's own float32 pass does (1.6e-6 to
-1.7e-5 on a logit, 1e-6 on the CLE's output, for windows in the training range; up to 1.7e-4
-on a logit beyond it), and within 5e-5 of that pass (tests/test_window_networks.py). Training,
-the validation metrics and offline prediction on batches (`predict_with_uncertainty` without
-`networks`) stay on torch.
+It computes in float32, as torch does, with the sums in another order. On the shipped models,
+for windows in the training range, it lies as far from the networks run in float64 as torch's
+own float32 pass does (1.6e-6 to 1.7e-5 on a logit, within 2e-6 on the CLE's output) and within
+5e-5 of that pass; beyond the range up to 1.7e-4 on a logit, where torch's pass is 6e-5 off
+(tests/test_window_networks.py). Training, the validation metrics and offline prediction on
+batches (`predict_with_uncertainty` without `networks`) stay on torch.
 
 Gate layout (torch's): rows [i, f, g, o] of H each, c' = f c + i g, h' = o tanh(c'), with i, f, o
 the sigmoids and g the tanh of W_ih x + b_ih + W_hh h + b_hh.
