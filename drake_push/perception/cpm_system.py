@@ -139,7 +139,8 @@ class ContactPerceptionModule(LeafSystem):
             raise DescriptorMismatchError(f"the CPM model does not fit this system: {problem}")
         self.model = model
         self.networks = WindowNetworks.of_model(model)
-        """The networks in numpy (`WindowNetworks`; None: torch) that each update runs."""
+        """The networks in numpy (`WindowNetworks`; None: torch) that each update runs, copied
+        from the model's weights here: a model changed afterwards needs a new System."""
         self.SENSOR_OUTPUT = "end_x" if model.descriptor.feature == "end_x" else "descriptor"
         self.period = float(period)
         self.offset = float(offset)

@@ -141,7 +141,8 @@ class ContactEstimator:
             raise DescriptorMismatchError(f"the CPM model does not fit this descriptor: {problem}")
         self.model = model
         self.networks = WindowNetworks.of_model(model)
-        """The System's numpy networks (None: torch), which one window at a time runs on."""
+        """The System's numpy networks (None: torch), which one window at a time runs on,
+        copied from the model's weights here."""
         self.kind = kind
         self.descriptor_config = model.descriptor.descriptor_config()
         self.warmup = warmup
