@@ -19,7 +19,6 @@ of an object need not be the same push; their final object positions are printed
 """
 
 import argparse
-import contextlib
 import os
 import statistics
 import time
@@ -58,18 +57,20 @@ def one_window_rows(calls: int) -> None:
 
 
 class StepTimer:
-    """Wraps `cpm_system.cpm_step` (which the System's update looks up at each call) to add up
-    its wall time and calls; with `torch` the System's numpy networks are dropped."""
+    """Adds up the wall time and the calls of `cpm_system.cpm_step`, which the System's update
+    looks up at each call. With `torch` set, Systems made from then on have no numpy networks
+    (`WindowNetworks.of_model` gives None), so their updates take the System's torch path."""
 
     def __init__(self):
-        self.original = cpm_system.cpm_step
+        self.original, self.of_model = cpm_system.cpm_step, WindowNetworks.of_model
         self.seconds, self.calls, self.torch = 0.0, 0, False
         cpm_system.cpm_step = self
+        WindowNetworks.of_model = classmethod(
+            lambda cls, model: None if self.torch else self.of_model(model))
 
-    def __call__(self, model, window, count, warmup="none", networks=None):
+    def __call__(self, *args, **kwargs):
         start = time.perf_counter()
-        with cpm_system.single_torch_thread() if self.torch else contextlib.nullcontext():
-            result = self.original(model, window, count, warmup, None if self.torch else networks)
+        result = self.original(*args, **kwargs)
         self.seconds += time.perf_counter() - start
         self.calls += 1
         return result

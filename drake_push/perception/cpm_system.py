@@ -20,7 +20,7 @@ controller's update (e.g. descriptor ready at 0.09 s + k·0.1 s, controller at k
 """
 
 import math
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -199,12 +199,9 @@ class ContactPerceptionModule(LeafSystem):
     def _update(self, context, discrete_state):
         window, count = self.get_window(context)
         window, count = push_descriptor(window, count, self._descriptor_input.Eval(context))
-        if self.networks is not None:
+        with single_torch_thread() if self.networks is None else nullcontext():
             contact, probabilities, sigma = cpm_step(self.model, window, count, self.warmup,
                                                      self.networks)
-        else:
-            with single_torch_thread():
-                contact, probabilities, sigma = cpm_step(self.model, window, count, self.warmup)
         discrete_state.get_mutable_vector(self._window_state).SetFromVector(window.ravel())
         discrete_state.get_mutable_vector(self._count_state).SetFromVector([float(count)])
         discrete_state.get_mutable_vector(self._contact_state).SetFromVector(contact)
