@@ -1,9 +1,6 @@
 """benchmarks/bench_training_floor.py's count of an LSTM's matrix products, against the count
 torch's FlopCounterMode makes of the same LSTM written step by step."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 import pydrake  # noqa: F401  (before torch)
@@ -11,15 +8,12 @@ import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_training_floor.py"
+from script_helpers import load_script
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_training_floor", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/bench_training_floor.py")
 
 
 def _stepwise_lstm(lstm: nn.LSTM, x: torch.Tensor) -> torch.Tensor:

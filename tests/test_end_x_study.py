@@ -1,22 +1,16 @@
 """docs/results/end_x_study.py: the trial-held-out network fit, on data of known form."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import pydrake  # noqa: F401  (before torch)
 
-SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "results" / "end_x_study.py"
+from script_helpers import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("end_x_study", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/results/end_x_study.py")
 
 
 def test_a_feature_that_determines_l_is_learned_one_that_does_not_is_not(study):
