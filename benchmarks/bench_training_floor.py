@@ -24,7 +24,8 @@ the epoch's achieved rate and its ratio to the products' own, and a full run of 
 windows, validation on every 3rd of 46,520): its floor, with every product at its shape's
 measured rate and nothing else costing time, against the run that the epoch projects. With
 `network_processes: 2` (the default) the CLE and the CTE fit at the same time, one per core,
-so one network's run is the training's wall time (the CTE's has the same products). The
+so one network's run is the training's wall time (the CTE's products are nearly the same:
+three outputs, and every window rather than those with contact). The
 validation passes, float32 in either precision, are counted at float32's rates of the training
 shapes (their chunks of 4,096 windows run at a rate of their own).
 """
